@@ -1,0 +1,1 @@
+../umci/scenarios/twinbot.yaml

@@ -1,0 +1,205 @@
+"""``umci frame`` as a user runs it: real processes, real pipes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from umci import __version__
+
+STATUS_HEX = "897B00D3FFFA00877FEC0180"
+STATUS_JSON = {
+    "ready": True,
+    "eoid": 0,
+    "loc": False,
+    "hold_heading": False,
+    "armed": True,
+    "mode": "stabilize",
+    "x_m": 1.23,
+    "y_m": -0.45,
+    "z_m": 2.5,
+    "heading_deg": 270,
+    "roll_deg": -5,
+    "pitch_deg": 12,
+}
+
+
+def umci(*args: str, stdin: str = "") -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "umci", *args],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+
+
+def decode(hex_text: str, *options: str) -> dict[str, object]:
+    result = umci("frame", "decode", hex_text, *options)
+    assert result.returncode == 0, result.stderr
+    obj = json.loads(result.stdout)
+    assert isinstance(obj, dict)
+    return obj
+
+
+def test_version_and_help() -> None:
+    assert umci("--version").stdout.strip() == f"umci {__version__}"
+    for args in (["--help"], ["frame", "--help"], ["frame", "decode", "--help"],
+                 ["frame", "encode", "--help"], ["config", "--help"]):  # fmt: skip
+        result = umci(*args)
+        assert result.returncode == 0
+        assert "usage: umci" in result.stdout
+
+
+def test_paper_move_vector() -> None:
+    obj = decode("55 07 00 81 0A EC 00 05 81 62 AA", "--framing", "paper")
+    assert obj == {
+        "framing": "paper",
+        "length": 7,
+        "crc_ok": True,
+        "direction": "op2rov",
+        "pdu": {
+            "eisn": 0,
+            "ic": 0,
+            "rit": 0,
+            "oid": 1,
+            "clo": 0,
+            "order": {
+                "type": "move",
+                "x": 10,
+                "y": -20,
+                "z": 0,
+                "r": 5,
+                "arm": True,
+                "disarm": False,
+                "mode": "stabilize",
+            },
+        },
+    }
+    # The same frame is found without being told its framing.
+    assert decode("5507008 10AEC00058162AA") == obj
+
+
+def test_rov_reply_vectors() -> None:
+    no_image = decode(f"550E0C{STATUS_HEX}001705", "--framing", "paper", "--direction", "rov2op")
+    assert no_image["pdu"] == {
+        "ft": 0,
+        "lt": 0,
+        "status": STATUS_JSON,
+        "isn": 0,
+        "ci": 0,
+        "itsn": 0,
+        "trunk_hex": "",
+    }
+    trunk = decode(f"5512CC{STATUS_HEX}8041424344A410", "--framing", "paper")
+    assert trunk["direction"] == "rov2op"
+    assert trunk["pdu"] == {
+        "ft": 1,
+        "lt": 1,
+        "status": STATUS_JSON,
+        "isn": 1,
+        "ci": 0,
+        "itsn": 0,
+        "trunk_hex": "41424344",
+    }
+
+
+@pytest.mark.parametrize(
+    "hex_frame",
+    [
+        "55070081 0AEC0005 8162AA",
+        f"550E0C{STATUS_HEX}001705",
+        f"5512CC{STATUS_HEX}8041424344A410",
+    ],
+)
+def test_decode_then_encode_gives_the_bytes_back(hex_frame: str) -> None:
+    decoded = umci("frame", "decode", hex_frame)
+    encoded = umci("frame", "encode", stdin=decoded.stdout)
+    assert encoded.returncode == 0, encoded.stderr
+    assert encoded.stdout.strip() == hex_frame.replace(" ", "").lower()
+
+
+def test_encode_goto_and_image_settings_vectors() -> None:
+    goto = {"framing": "paper", "pdu": {"oid": 1, "order": {
+        "type": "goto", "x_m": 1.5, "y_m": -2.25, "z_m": 3.0, "heading_deg": 90}}}  # fmt: skip
+    out = umci("frame", "encode", stdin=json.dumps(goto))
+    assert out.returncode == 0, out.stderr
+    # 0x55, length 10, image flags 0, then the reference's OperatorMessageV2 bytes.
+    assert out.stdout.strip()[:24] == "550a00" + "86" + "96001fff2c015a00"
+    settings = {"src": 0, "dst": 1, "pdu": {"order": {
+        "type": "image_settings", "roi": [10, 20, 300, 200], "shift": 3, "mono": True,
+        "size_bytes": 398}}}  # fmt: skip
+    out = umci("frame", "encode", stdin=json.dumps(settings))
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip()[6:26] == "0004" + "028144b0c831018e"
+
+
+def test_issue_example_json_encodes() -> None:
+    example = (
+        '{"framing":"umci","src":0,"dst":3,"length":7,"crc_ok":true,"direction":"op2rov",'
+        '"pdu":{"eisn":0,"ic":0,"rit":0,"oid":1,"clo":0,"order":{"type":"move","x":10,'
+        '"y":-20,"z":0,"r":5,"arm":true,"disarm":false,"mode":"stabilize"}}}'
+    )
+    out = umci("frame", "encode", stdin=example)
+    assert out.returncode == 0, out.stderr
+    assert decode(out.stdout.strip()) == json.loads(example)
+
+
+@pytest.mark.parametrize(
+    ("stdin", "message"),
+    [
+        ("not json", "not JSON"),
+        (
+            '{"src":0,"dst":1,"pdu":{"order":{"type":"move","x":300}}}',
+            "move.x: 300 is out of range",
+        ),
+        ('{"src":0,"dst":1,"pdu":{"order":{"type":"warp"}}}', "type"),
+        ('{"src":0,"dst":1,"pdu":{"order":{"type":"move","speed":3}}}', "speed"),
+        ('{"src":16,"dst":1}', "src"),
+        ('{"src":0,"dst":1,"length":3}', "length"),
+    ],
+)
+def test_encode_errors_are_one_line(stdin: str, message: str) -> None:
+    out = umci("frame", "encode", stdin=stdin)
+    assert out.returncode == 2
+    assert message in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in out.stderr
+
+
+def test_decode_errors() -> None:
+    bad_hex = umci("frame", "decode", "55zz")
+    assert bad_hex.returncode == 2
+    assert "not hexadecimal" in bad_hex.stderr
+    short = umci("frame", "decode", "5501")
+    assert short.returncode == 2
+    assert "Traceback" not in short.stderr
+    # A well-framed payload that is no PDU: JSON with an error, exit status 1.
+    junk = umci("frame", "decode", "550101ff1af1", "--framing", "umci")
+    assert junk.returncode == 1
+    obj = json.loads(junk.stdout)
+    assert obj["crc_ok"] is True
+    assert obj["pdu"] is None
+    assert "byte" in obj["error"]
+
+
+def test_bad_crc_is_reported_not_hidden() -> None:
+    obj = decode("55 07 00 81 0A EC 00 05 81 62 AB", "--framing", "paper")
+    assert obj["crc_ok"] is False
+    assert obj["pdu"]["order"]["type"] == "move"
+
+
+def test_decode_many_from_stdin_and_layouts() -> None:
+    out = umci(
+        "frame", "decode", "-", stdin="55070081 0AEC00058162AA\n\n550E0C" + STATUS_HEX + "001705\n"
+    )
+    assert out.returncode == 0
+    assert [json.loads(x)["direction"] for x in out.stdout.splitlines()] == ["op2rov", "rov2op"]
+    layouts = umci("frame", "layouts")
+    assert layouts.returncode == 0
+    assert "### status (12 bytes)" in layouts.stdout
+    assert "| 13 signed | roll_deg | -180..180 |" in layouts.stdout

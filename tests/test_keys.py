@@ -1,0 +1,74 @@
+"""Key expressions: built in one place, parsed back to what they name."""
+
+from __future__ import annotations
+
+import pytest
+
+from umci import keys
+
+
+def test_every_key_builds_and_parses_back() -> None:
+    cases = [
+        (keys.gpli_tx("twinbot", "iv1", "rf1"), keys.KeyKind.GPLI),
+        (keys.gpli_rx("twinbot", "iv1", "rf1"), keys.KeyKind.GPLI),
+        (keys.gpli_state("twinbot", "iv1", "rf1"), keys.KeyKind.GPLI),
+        (keys.nav_pose("twinbot", "iv2"), keys.KeyKind.POSE),
+        (keys.alive("twinbot", "scout"), keys.KeyKind.ALIVE),
+        (keys.rov_status("twinbot", 3), keys.KeyKind.ROV_STATUS),
+        (keys.rov_image("twinbot", 14), keys.KeyKind.ROV_IMAGE),
+        (keys.rov_cmd("twinbot", 1, keys.Command.GOTO), keys.KeyKind.ROV_CMD),
+        (keys.simnet_events("twinbot"), keys.KeyKind.SIMNET_EVENTS),
+    ]
+    for key, kind in cases:
+        assert key.startswith("umci/twinbot/")
+        parsed = keys.parse(key)
+        assert parsed is not None
+        assert parsed.kind is kind
+        assert parsed.swarm == "twinbot"
+
+
+def test_parsed_fields() -> None:
+    p = keys.parse("umci/twinbot/iv1/gpli/rf1/rx")
+    assert p == keys.ParsedKey(
+        keys.KeyKind.GPLI, "twinbot", node="iv1", link="rf1", stream=keys.GpliStream.RX
+    )
+    p = keys.parse(keys.rov_cmd("twinbot", 7, keys.Command.CANCEL))
+    assert p is not None
+    assert (p.addr, p.command) == (7, keys.Command.CANCEL)
+
+
+@pytest.mark.parametrize(
+    "key",
+    [
+        "umci",
+        "other/twinbot/iv1/alive",
+        "umci/twinbot/rov/15/status",
+        "umci/twinbot/rov/0/status",
+        "umci/twinbot/rov/3/cmd/selfdestruct",
+        "umci/twinbot/iv1/gpli/rf1/bogus",
+        "umci/twinbot/iv1/nav",
+    ],
+)
+def test_foreign_keys_are_not_parsed(key: str) -> None:
+    assert keys.parse(key) is None
+
+
+@pytest.mark.parametrize(
+    "name", ["", "Rov1", "rov/1", "rov*", "a" * 33, "1rov", "rov$", "rov", "simnet"]
+)
+def test_names_that_cannot_be_key_chunks(name: str) -> None:
+    with pytest.raises(ValueError, match="name"):
+        keys.check_name(name, "node name")
+
+
+def test_bad_address() -> None:
+    with pytest.raises(ValueError, match=r"1\.\.14"):
+        keys.rov_status("twinbot", 15)
+
+
+def test_wildcards() -> None:
+    assert keys.everything() == "umci/**"
+    assert keys.everything("twinbot") == "umci/twinbot/**"
+    assert keys.gpli_all("twinbot") == "umci/twinbot/*/gpli/*/*"
+    assert keys.alive("twinbot") == "umci/twinbot/*/alive"
+    assert keys.rov_cmd_all("twinbot") == "umci/twinbot/rov/*/cmd/*"

@@ -1,0 +1,5 @@
+"""``python -m umci`` runs the ``umci`` command."""
+
+from umci.cli import main
+
+raise SystemExit(main())

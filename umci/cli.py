@@ -1,0 +1,60 @@
+"""The ``umci`` command: parses arguments and dispatches to :mod:`umci.commands`.
+
+User errors (a bad scenario file, bytes that do not decode, a value out of range)
+end as one line on standard error and exit status 2, never as a stack trace; a
+stack trace means a bug in UMCI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from umci import __version__
+from umci.commands import config as config_cmd
+from umci.commands import frame as frame_cmd
+from umci.errors import UmciError
+
+#: Exit status of a run stopped by a user error.
+EXIT_USAGE = 2
+
+_COMMANDS = (frame_cmd, config_cmd)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole argument parser, with one subparser per command module."""
+    parser = argparse.ArgumentParser(
+        prog="umci",
+        description=(
+            "UMCI: remote control of underwater robot teams over slow acoustic, RF and "
+            "optical links, on Eclipse Zenoh."
+        ),
+        epilog="Run 'umci COMMAND --help' for the options of one command.",
+    )
+    parser.add_argument("--version", action="version", version=f"umci {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in _COMMANDS:
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``umci`` with ``argv`` (default: the process arguments); return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        status: int = args.func(args)
+    except UmciError as exc:
+        print(f"umci {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        # Output piped into a program that stopped reading (``| head``): not an error.
+        return 0
+    return status
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

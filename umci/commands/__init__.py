@@ -1,0 +1,6 @@
+"""The subcommands of ``umci``: one module each, each with ``register(subparsers)``.
+
+A module's ``register`` adds its parser and sets ``func`` to a function taking the
+parsed arguments and returning the exit status. :mod:`umci.cli` turns a
+:class:`umci.errors.UmciError` raised by ``func`` into one line on standard error.
+"""

@@ -1,0 +1,108 @@
+"""``umci frame``: decode and encode single frames by hand, and show the field tables."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from umci.errors import DecodeError, EncodeError
+from umci.frame_json import frame_from_json, frame_to_json
+from umci.stack.spec import render_markdown
+
+#: Exit status when a frame parsed but its payload is not a valid PDU.
+EXIT_BAD_PDU = 1
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``umci frame`` and its subcommands."""
+    parser = subparsers.add_parser(
+        "frame",
+        help="decode or encode one frame (hex <-> JSON)",
+        description="Decode a frame captured from a modem or a GPLI key, or build one by hand.",
+    )
+    sub = parser.add_subparsers(dest="frame_command", metavar="ACTION", required=True)
+
+    decode = sub.add_parser(
+        "decode",
+        help="print a frame given in hex as one JSON object",
+        description=(
+            "Print the frame given in hex as one JSON object: framing, addresses, length, "
+            "whether the CRC matches, and the PDU field by field. Spaces and colons in HEX "
+            "are ignored; '-' reads one frame per line from standard input. Exit status 1 "
+            "when the frame parses but its payload is not a valid PDU (the JSON then has "
+            "an 'error')."
+        ),
+    )
+    decode.add_argument("hex", metavar="HEX", help="the frame's bytes in hex, or '-'")
+    decode.add_argument(
+        "--framing",
+        choices=["auto", "umci", "paper"],
+        default="auto",
+        help="umci: 0x55, SRC|DST, length, payload, CRC; paper: the original "
+        "VariableLengthPacket (no addresses); auto: the one whose CRC matches (default)",
+    )
+    decode.add_argument(
+        "--direction",
+        choices=["auto", "op2rov", "rov2op"],
+        default="auto",
+        help="which PDU the payload is; auto: from the addresses, else from its shape",
+    )
+    decode.set_defaults(func=_decode)
+
+    encode = sub.add_parser(
+        "encode",
+        help="read one JSON object on standard input, print the frame in hex",
+        description=(
+            "Read a JSON object shaped like the output of 'umci frame decode' on standard "
+            "input and print the frame's bytes in hex. 'length' and 'crc_ok' may be "
+            "omitted; the CRC written is always correct. The direction is taken from "
+            "'direction' or, when absent, from whether the PDU has an 'order' or a 'status'."
+        ),
+        epilog='example: echo \'{"src":0,"dst":1,"pdu":{"oid":1,"order":{"type":"move",'
+        '"x":10}}}\' | umci frame encode',
+    )
+    encode.set_defaults(func=_encode)
+
+    layouts = sub.add_parser(
+        "layouts",
+        help="print the field table of every PDU",
+        description="Print every declared field table (bits, name, allowed range) as Markdown.",
+    )
+    layouts.set_defaults(func=_layouts)
+
+
+def _hex_bytes(text: str) -> bytes:
+    cleaned = "".join(text.replace(":", " ").split())
+    if cleaned.lower().startswith("0x"):
+        cleaned = cleaned[2:]
+    try:
+        return bytes.fromhex(cleaned)
+    except ValueError:
+        raise DecodeError(f"{text.strip()!r} is not hexadecimal", field="HEX") from None
+
+
+def _decode(args: argparse.Namespace) -> int:
+    lines = sys.stdin.read().splitlines() if args.hex == "-" else [args.hex]
+    status = 0
+    for line in filter(str.strip, lines):
+        obj = frame_to_json(_hex_bytes(line), framing=args.framing, direction=args.direction)
+        print(json.dumps(obj))
+        if "error" in obj:
+            status = EXIT_BAD_PDU
+    return status
+
+
+def _encode(args: argparse.Namespace) -> int:
+    text = sys.stdin.read()
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise EncodeError(f"standard input is not JSON: {exc}") from None
+    print(frame_from_json(obj).hex())
+    return 0
+
+
+def _layouts(args: argparse.Namespace) -> int:
+    print(render_markdown(), end="")
+    return 0

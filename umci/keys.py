@@ -1,0 +1,204 @@
+"""Every Zenoh key expression UMCI uses, and nothing else formats one.
+
+All keys live under ``umci/<swarm>/`` so that ``zenoh subscribe -k 'umci/**'`` sees
+the whole system. Keeping the builders (and their inverse, :func:`parse`) in one
+module means a key can be renamed in one place, and a tool that reads the key space
+(the ``zenoh`` CLI decoder, a recorder) understands every key the agents write.
+
+Key space (``<node>`` and ``<link>`` are scenario names, ``<addr>`` a ROV's 4-bit
+address in decimal)::
+
+    umci/<swarm>/<node>/gpli/<link>/tx      frame bytes, node -> link plugin
+    umci/<swarm>/<node>/gpli/<link>/rx      frame bytes, link plugin -> node
+    umci/<swarm>/<node>/gpli/<link>/state   device state and counters (msgpack)
+    umci/<swarm>/<node>/nav/pose            true pose of a simulated vehicle (msgpack)
+    umci/<swarm>/<node>/alive               liveliness token
+    umci/<swarm>/rov/<addr>/status          status received by the operator (msgpack)
+    umci/<swarm>/rov/<addr>/image           latest image received by the operator (msgpack)
+    umci/<swarm>/rov/<addr>/cmd/<command>   commands from clients to the operator agent
+    umci/<swarm>/simnet/events              channel events of the simulated media (msgpack)
+"""
+
+from __future__ import annotations
+
+import enum
+import re
+from dataclasses import dataclass
+
+ROOT = "umci"
+
+#: A name that can be one chunk of a key: no '/', no wildcard or selector characters,
+#: lower case so that a scenario cannot hold two nodes that differ only in case.
+NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_-]{0,31}$")
+
+#: Names reserved for the swarm-wide chunks that sit beside node names.
+RESERVED_NAMES = frozenset({"rov", "simnet"})
+
+
+class Command(str, enum.Enum):
+    """Commands a client may send to the operator agent about one ROV."""
+
+    VELOCITY = "velocity"
+    GOTO = "goto"
+    KEEP_HEADING = "keep_heading"
+    HOLD_CHANNEL = "hold_channel"
+    IMAGE_SETTINGS = "image_settings"
+    ARM = "arm"
+    MODE = "mode"
+    CANCEL = "cancel"
+
+
+class GpliStream(str, enum.Enum):
+    """The three GPLI keys of one link of one node."""
+
+    TX = "tx"
+    RX = "rx"
+    STATE = "state"
+
+
+class KeyKind(str, enum.Enum):
+    """What a parsed key is."""
+
+    GPLI = "gpli"
+    POSE = "pose"
+    ALIVE = "alive"
+    ROV_STATUS = "rov_status"
+    ROV_IMAGE = "rov_image"
+    ROV_CMD = "rov_cmd"
+    SIMNET_EVENTS = "simnet_events"
+
+
+def check_name(name: str, what: str = "name") -> str:
+    """Return ``name`` if it can be a key chunk, else raise ``ValueError`` saying why."""
+    if not NAME_PATTERN.match(name):
+        raise ValueError(
+            f"{what} {name!r} must start with a lower-case letter and hold only a-z, 0-9, "
+            "'_' or '-' (at most 32 characters), since it becomes part of Zenoh keys"
+        )
+    if name in RESERVED_NAMES:
+        raise ValueError(f"{what} {name!r} is reserved for UMCI's own keys")
+    return name
+
+
+def _address(addr: int) -> str:
+    if not 1 <= addr <= 14:
+        raise ValueError(f"ROV address {addr} is not in 1..14")
+    return str(addr)
+
+
+def swarm_prefix(swarm: str) -> str:
+    """``umci/<swarm>``."""
+    return f"{ROOT}/{check_name(swarm, 'swarm')}"
+
+
+def everything(swarm: str | None = None) -> str:
+    """All keys of one swarm, or of every swarm when ``swarm`` is None."""
+    return f"{ROOT}/**" if swarm is None else f"{swarm_prefix(swarm)}/**"
+
+
+def gpli(swarm: str, node: str, link: str, stream: GpliStream) -> str:
+    """One GPLI key of one link of one node."""
+    return (
+        f"{swarm_prefix(swarm)}/{check_name(node, 'node')}/gpli/"
+        f"{check_name(link, 'link')}/{GpliStream(stream).value}"
+    )
+
+
+def gpli_tx(swarm: str, node: str, link: str) -> str:
+    """Frames the node hands to its link plugin."""
+    return gpli(swarm, node, link, GpliStream.TX)
+
+
+def gpli_rx(swarm: str, node: str, link: str) -> str:
+    """Frames the link plugin hands up to the node."""
+    return gpli(swarm, node, link, GpliStream.RX)
+
+
+def gpli_state(swarm: str, node: str, link: str) -> str:
+    """Device state and counters published by the link plugin."""
+    return gpli(swarm, node, link, GpliStream.STATE)
+
+
+def gpli_all(swarm: str, node: str = "*") -> str:
+    """Every GPLI key of one node (or, by default, of every node)."""
+    node_chunk = node if node == "*" else check_name(node, "node")
+    return f"{swarm_prefix(swarm)}/{node_chunk}/gpli/*/*"
+
+
+def nav_pose(swarm: str, node: str) -> str:
+    """True pose of a (simulated) vehicle, read by the channel model."""
+    return f"{swarm_prefix(swarm)}/{check_name(node, 'node')}/nav/pose"
+
+
+def alive(swarm: str, node: str = "*") -> str:
+    """Liveliness token of one node (or, by default, the expression for all)."""
+    node_chunk = node if node == "*" else check_name(node, "node")
+    return f"{swarm_prefix(swarm)}/{node_chunk}/alive"
+
+
+def rov_status(swarm: str, addr: int) -> str:
+    """Status of ROV ``addr`` as received over the link by the operator."""
+    return f"{swarm_prefix(swarm)}/rov/{_address(addr)}/status"
+
+
+def rov_image(swarm: str, addr: int) -> str:
+    """Latest image of ROV ``addr`` as received by the operator."""
+    return f"{swarm_prefix(swarm)}/rov/{_address(addr)}/image"
+
+
+def rov_cmd(swarm: str, addr: int, command: Command) -> str:
+    """A command from a client to the operator agent for ROV ``addr``."""
+    return f"{swarm_prefix(swarm)}/rov/{_address(addr)}/cmd/{Command(command).value}"
+
+
+def rov_cmd_all(swarm: str) -> str:
+    """Every command key of every ROV (what the operator agent listens to)."""
+    return f"{swarm_prefix(swarm)}/rov/*/cmd/*"
+
+
+def simnet_events(swarm: str) -> str:
+    """Events of the simulated channel."""
+    return f"{swarm_prefix(swarm)}/simnet/events"
+
+
+@dataclass(frozen=True)
+class ParsedKey:
+    """What :func:`parse` learned from a key."""
+
+    kind: KeyKind
+    swarm: str
+    node: str | None = None
+    link: str | None = None
+    stream: GpliStream | None = None
+    addr: int | None = None
+    command: Command | None = None
+
+
+def parse(key: str) -> ParsedKey | None:
+    """Tell what a concrete UMCI key is, or None when it is not one of UMCI's keys."""
+    parts = str(key).split("/")
+    if len(parts) < 3 or parts[0] != ROOT:
+        return None
+    swarm, rest = parts[1], parts[2:]
+    if rest[0] == "rov" and len(rest) >= 3 and rest[1].isdigit():
+        addr = int(rest[1])
+        if not 1 <= addr <= 14:
+            return None
+        tail = rest[2:]
+        if tail == ["status"]:
+            return ParsedKey(KeyKind.ROV_STATUS, swarm, addr=addr)
+        if tail == ["image"]:
+            return ParsedKey(KeyKind.ROV_IMAGE, swarm, addr=addr)
+        if len(tail) == 2 and tail[0] == "cmd" and tail[1] in Command._value2member_map_:
+            return ParsedKey(KeyKind.ROV_CMD, swarm, addr=addr, command=Command(tail[1]))
+        return None
+    if rest == ["simnet", "events"]:
+        return ParsedKey(KeyKind.SIMNET_EVENTS, swarm)
+    node, tail = rest[0], rest[1:]
+    if tail == ["alive"]:
+        return ParsedKey(KeyKind.ALIVE, swarm, node=node)
+    if tail == ["nav", "pose"]:
+        return ParsedKey(KeyKind.POSE, swarm, node=node)
+    if len(tail) == 3 and tail[0] == "gpli" and tail[2] in GpliStream._value2member_map_:
+        return ParsedKey(KeyKind.GPLI, swarm, node=node, link=tail[1], stream=GpliStream(tail[2]))
+    return None

@@ -1,0 +1,66 @@
+"""The operator -> ROV PDU: image request flags, order control byte, order body.
+
+::
+
+    byte 0   EISN:1 | IC:1 | RIT:6      expected image sequence bit, "image cancel seen",
+                                        requested image trunk (lowest one missing)
+    byte 1   OID:1 | CLO:1 | -:2 | OT:4 order id bit, cancel last order, order type
+    byte 2.. order body (0..8 bytes, by OT; see :mod:`umci.stack.orders`)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from umci.errors import DecodeError
+from umci.stack.bits import Field, Layout, flag, reserved
+from umci.stack.orders import NoOrder, Order, OrderType, decode_order, encode_order
+
+IMAGE_FLAGS = Layout("image_flags", [Field("eisn", 1), flag("ic"), Field("rit", 6)])
+ORDER_CONTROL = Layout(
+    "control", [Field("oid", 1), flag("clo"), reserved(2), Field("ot", 4, hi=max(OrderType))]
+)
+HEADER_SIZE = IMAGE_FLAGS.size + ORDER_CONTROL.size
+
+
+@dataclass(frozen=True)
+class OperatorPdu:
+    """What the operator sends every cycle: an image request and (maybe) an order."""
+
+    order: Order = field(default_factory=NoOrder)
+    oid: int = 0
+    clo: bool = False
+    eisn: int = 0
+    ic: bool = False
+    rit: int = 0
+
+
+def encode_operator_pdu(pdu: OperatorPdu) -> bytes:
+    """The bytes of ``pdu``; EncodeError names the field that does not fit."""
+    body = encode_order(pdu.order)
+    return (
+        IMAGE_FLAGS.pack({"eisn": pdu.eisn, "ic": pdu.ic, "rit": pdu.rit})
+        + ORDER_CONTROL.pack({"oid": pdu.oid, "clo": pdu.clo, "ot": pdu.order.TYPE})
+        + body
+    )
+
+
+def decode_operator_pdu(data: bytes) -> OperatorPdu:
+    """Parse an operator PDU that fills ``data`` exactly; DecodeError otherwise."""
+    data = bytes(data)
+    flags = IMAGE_FLAGS.unpack(data, 0)
+    control = ORDER_CONTROL.unpack(data, IMAGE_FLAGS.size)
+    order = decode_order(control["ot"], data, HEADER_SIZE)
+    end = HEADER_SIZE + order.LAYOUT.size
+    if len(data) != end:
+        raise DecodeError(
+            f"{len(data) - end} bytes after the {order.TYPE.label} order", field="pdu", offset=end
+        )
+    return OperatorPdu(
+        order=order,
+        oid=control["oid"],
+        clo=bool(control["clo"]),
+        eisn=flags["eisn"],
+        ic=bool(flags["ic"]),
+        rit=flags["rit"],
+    )

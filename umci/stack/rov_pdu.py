@@ -1,0 +1,73 @@
+"""The ROV -> operator PDU: info byte, status, trunk info byte, image trunk.
+
+::
+
+    byte 0       FT:1 | LT:1 | -:1 | STATUS LENGTH:5   first trunk, last trunk, 12
+    bytes 1..12  status (:mod:`umci.stack.status`)
+    byte 13      ISN:1 | CI:1 | ITSN:6                 image sequence bit (echoes EISN),
+                                                       image cancelled, trunk index
+    bytes 14..   the trunk's bytes (none when no image is being sent)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from umci.errors import DecodeError, EncodeError
+from umci.stack.bits import Field, Layout, flag, reserved
+from umci.stack.frame import MAX_PAYLOAD
+from umci.stack.status import STATUS_SIZE, RovStatus, decode_status, encode_status
+
+INFO = Layout("info", [flag("ft"), flag("lt"), reserved(1), Field("status_len", 5)])
+TRUNK_INFO = Layout("trunk_info", [Field("isn", 1), flag("ci"), Field("itsn", 6)])
+HEADER_SIZE = INFO.size + STATUS_SIZE + TRUNK_INFO.size
+#: The largest trunk one frame can carry.
+MAX_TRUNK = MAX_PAYLOAD - HEADER_SIZE
+
+
+@dataclass(frozen=True)
+class RovPdu:
+    """What a ROV sends in reply to each operator PDU: its status and one image trunk."""
+
+    status: RovStatus = field(default_factory=RovStatus)
+    ft: bool = False
+    lt: bool = False
+    isn: int = 0
+    ci: bool = False
+    itsn: int = 0
+    trunk: bytes = b""
+
+
+def encode_rov_pdu(pdu: RovPdu) -> bytes:
+    """The bytes of ``pdu``; EncodeError names the field that does not fit."""
+    if len(pdu.trunk) > MAX_TRUNK:
+        raise EncodeError(f"{len(pdu.trunk)} bytes is more than {MAX_TRUNK}", field="trunk")
+    return (
+        INFO.pack({"ft": pdu.ft, "lt": pdu.lt, "status_len": STATUS_SIZE})
+        + encode_status(pdu.status)
+        + TRUNK_INFO.pack({"isn": pdu.isn, "ci": pdu.ci, "itsn": pdu.itsn})
+        + bytes(pdu.trunk)
+    )
+
+
+def decode_rov_pdu(data: bytes) -> RovPdu:
+    """Parse a ROV PDU that fills ``data``; DecodeError otherwise."""
+    data = bytes(data)
+    info = INFO.unpack(data, 0)
+    if info["status_len"] != STATUS_SIZE:
+        raise DecodeError(
+            f"status length {info['status_len']}, expected {STATUS_SIZE}",
+            field="info.status_len",
+            offset=0,
+        )
+    status = decode_status(data, INFO.size)
+    trunk_info = TRUNK_INFO.unpack(data, INFO.size + STATUS_SIZE)
+    return RovPdu(
+        status=status,
+        ft=bool(info["ft"]),
+        lt=bool(info["lt"]),
+        isn=trunk_info["isn"],
+        ci=bool(trunk_info["ci"]),
+        itsn=trunk_info["itsn"],
+        trunk=data[HEADER_SIZE:],
+    )

@@ -1,0 +1,99 @@
+"""The 12-byte ROV status carried by every ROV PDU (the original ``HROVMessageV2``).
+
+::
+
+    byte 0      RD:1 EOID:1 LOC:1 HH:1 ARM:1 MODE:3   ready, expected order id, last order
+                                                      cancelled, holding heading, armed, mode
+    bytes 1..6  X, Y, Z: int16 little endian, centimetres, NED (north, east, down)
+    bytes 7..11 heading:9 (degrees 0..360) | roll:13 | pitch:13 (two's complement
+                degrees) | 5 unused bits, one MSB-first bitstream
+
+The original sign-extends the 13-bit angles with the wrong mask; here the layout's
+signed fields are sign-extended over their whole range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from umci.stack.bits import Field, Layout, flag, reserved
+from umci.stack.orders import HEADING_MAX_DEG, NavMode, cm_to_metres, metres_to_cm
+
+ANGLE_LIMIT_DEG = 180
+
+STATUS = Layout(
+    "status",
+    [
+        flag("ready"),
+        Field("eoid", 1),
+        flag("loc"),
+        flag("hold_heading"),
+        flag("armed"),
+        Field("mode", 3, hi=max(NavMode)),
+        Field("x_cm", 16, signed=True, little_endian=True),
+        Field("y_cm", 16, signed=True, little_endian=True),
+        Field("z_cm", 16, signed=True, little_endian=True),
+        Field("heading_deg", 9, hi=HEADING_MAX_DEG),
+        Field("roll_deg", 13, signed=True, lo=-ANGLE_LIMIT_DEG, hi=ANGLE_LIMIT_DEG),
+        Field("pitch_deg", 13, signed=True, lo=-ANGLE_LIMIT_DEG, hi=ANGLE_LIMIT_DEG),
+        reserved(5),
+    ],
+)
+STATUS_SIZE = STATUS.size
+
+
+@dataclass(frozen=True)
+class RovStatus:
+    """What a ROV reports about itself, in metres and degrees."""
+
+    ready: bool = True
+    eoid: int = 0
+    loc: bool = False
+    hold_heading: bool = False
+    armed: bool = False
+    mode: NavMode = NavMode.MANUAL
+    x_m: float = 0.0
+    y_m: float = 0.0
+    z_m: float = 0.0
+    heading_deg: int = 0
+    roll_deg: int = 0
+    pitch_deg: int = 0
+
+
+def encode_status(status: RovStatus) -> bytes:
+    """The 12 bytes of ``status``."""
+    return STATUS.pack(
+        {
+            "ready": status.ready,
+            "eoid": status.eoid,
+            "loc": status.loc,
+            "hold_heading": status.hold_heading,
+            "armed": status.armed,
+            "mode": status.mode,
+            "x_cm": metres_to_cm(status.x_m, "status.x_m"),
+            "y_cm": metres_to_cm(status.y_m, "status.y_m"),
+            "z_cm": metres_to_cm(status.z_m, "status.z_m"),
+            "heading_deg": status.heading_deg,
+            "roll_deg": status.roll_deg,
+            "pitch_deg": status.pitch_deg,
+        }
+    )
+
+
+def decode_status(data: bytes, offset: int = 0) -> RovStatus:
+    """The status at ``data[offset:]``."""
+    v = STATUS.unpack(data, offset)
+    return RovStatus(
+        ready=bool(v["ready"]),
+        eoid=v["eoid"],
+        loc=bool(v["loc"]),
+        hold_heading=bool(v["hold_heading"]),
+        armed=bool(v["armed"]),
+        mode=NavMode(v["mode"]),
+        x_m=cm_to_metres(v["x_cm"]),
+        y_m=cm_to_metres(v["y_cm"]),
+        z_m=cm_to_metres(v["z_cm"]),
+        heading_deg=v["heading_deg"],
+        roll_deg=v["roll_deg"],
+        pitch_deg=v["pitch_deg"],
+    )

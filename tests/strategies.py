@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
+from umci.stack.dcmac import DcMacFrame, DcMacType
 from umci.stack.frame import Frame
 from umci.stack.operator_pdu import OperatorPdu
 from umci.stack.orders import (
@@ -80,3 +81,23 @@ rov_pdus = st.builds(
 addresses = st.integers(0, 15)
 umci_frames = st.builds(Frame, st.binary(max_size=255), addresses, addresses)
 paper_frames = st.builds(Frame, st.binary(max_size=255))
+
+
+dcmac_frames = st.one_of(
+    st.builds(DcMacFrame, st.just(DcMacType.SYNC), addresses, addresses, st.integers(0, 255)),
+    st.builds(
+        DcMacFrame,
+        st.sampled_from([DcMacType.RTS, DcMacType.CTS]),
+        addresses,
+        addresses,
+        st.integers(0, 31),
+        st.integers(0, 2047).map(lambda half: 2 * half),
+    ),
+    st.builds(
+        DcMacFrame,
+        st.just(DcMacType.DATA),
+        addresses,
+        addresses,
+        payload=st.binary(max_size=2047),
+    ),
+)

@@ -203,3 +203,21 @@ def test_decode_many_from_stdin_and_layouts() -> None:
     assert layouts.returncode == 0
     assert "### status (12 bytes)" in layouts.stdout
     assert "| 13 signed | roll_deg | -180..180 |" in layouts.stdout
+
+
+def test_original_frames_of_later_versions() -> None:
+    wa = decode("55 55 55 07 00 81 0A EC 00 05 81 62 43")
+    assert wa["framing"] == "waframe"
+    assert wa["pdu"]["order"]["type"] == "move"
+    assert decode("55 0F 00 02 0C 73") == {
+        "framing": "dcmac",
+        "src": 0,
+        "dst": 15,
+        "length": 0,
+        "crc_ok": True,
+        "mac": {"type": "sync", "ack_mask": 2},
+    }
+    rts = decode("55 10 01 00 1D EF 0B", "--framing", "dcmac")
+    assert rts["mac"] == {"type": "rts", "ack_mask": 0, "size_bytes": 58}
+    again = umci("frame", "encode", stdin=json.dumps(rts))
+    assert again.stdout.strip() == "551001001def0b"

@@ -8,9 +8,18 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from tests.strategies import operator_pdus, orders, paper_frames, rov_pdus, statuses, umci_frames
+from tests.strategies import (
+    dcmac_frames,
+    operator_pdus,
+    orders,
+    paper_frames,
+    rov_pdus,
+    statuses,
+    umci_frames,
+)
 from umci.errors import DecodeError, EncodeError
 from umci.frame_json import frame_from_json, frame_to_json
+from umci.stack.dcmac import DcMacFrame, encode_dcmac, inspect_dcmac
 from umci.stack.frame import Frame, Framing, decode_frame, encode_frame, inspect_frame
 from umci.stack.image import Reassembly, image_from_object
 from umci.stack.operator_pdu import OperatorPdu, decode_operator_pdu, encode_operator_pdu
@@ -54,9 +63,16 @@ def test_umci_frame_round_trip(frame: Frame) -> None:
     assert decode_frame(encode_frame(frame)) == frame
 
 
-@given(paper_frames)
-def test_paper_frame_round_trip(frame: Frame) -> None:
-    assert decode_frame(encode_frame(frame, Framing.PAPER), Framing.PAPER) == frame
+@given(paper_frames, st.sampled_from([Framing.PAPER, Framing.WAFRAME]))
+def test_unaddressed_frame_round_trip(frame: Frame, framing: Framing) -> None:
+    assert decode_frame(encode_frame(frame, framing), framing) == frame
+
+
+@given(dcmac_frames)
+def test_dcmac_round_trip(frame: DcMacFrame) -> None:
+    data = encode_dcmac(frame)
+    assert inspect_dcmac(data) == (frame, True)
+    assert frame_from_json(frame_to_json(data, framing="dcmac")) == data
 
 
 @given(st.one_of(operator_pdus, rov_pdus), st.integers(1, 14))
@@ -79,6 +95,8 @@ def test_decoders_raise_only_decode_error(data: bytes) -> None:
         decode_frame,
         lambda d: decode_frame(d, Framing.PAPER),
         lambda d: inspect_frame(d, Framing.PAPER),
+        lambda d: decode_frame(d, Framing.WAFRAME),
+        inspect_dcmac,
         image_from_object,
         lambda d: [decode_order(t, d, 0) for t in range(16)],
     ]
@@ -91,7 +109,7 @@ def test_decoders_raise_only_decode_error(data: bytes) -> None:
         assert message  # an error always says something
 
 
-@given(st.binary(max_size=300), st.sampled_from(["auto", "umci", "paper"]))
+@given(st.binary(max_size=300), st.sampled_from(["auto", "umci", "paper", "waframe", "dcmac"]))
 def test_frame_json_never_raises_anything_but_decode_error(data: bytes, framing: str) -> None:
     with contextlib.suppress(DecodeError):
         frame_to_json(data, framing=framing)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from umci.stack.crc import crc16, crc16_bytes, crc16_ok
+from umci.stack.dcmac import DcMacFrame, DcMacType, encode_dcmac, inspect_dcmac
 from umci.stack.frame import Frame, Framing, decode_frame, encode_frame
 from umci.stack.image import make_image_object
 from umci.stack.operator_pdu import OperatorPdu, decode_operator_pdu, encode_operator_pdu
@@ -97,3 +98,18 @@ def test_umci_frame_covers_address_and_length(src: int, dst: int) -> None:
     # A flipped address bit is caught by the CRC (the paper framing would not see it).
     with pytest.raises(ValueError, match="crc"):
         decode_frame(frame[:1] + bytes((frame[1] ^ 0x10,)) + frame[2:])
+
+
+def test_waframe_move_vector() -> None:
+    frame = h("55 55 55 07 00 81 0A EC 00 05 81 62 43")
+    assert encode_frame(Frame(encode_operator_pdu(MOVE_PDU)), Framing.WAFRAME) == frame
+    assert decode_operator_pdu(decode_frame(frame, Framing.WAFRAME).payload) == MOVE_PDU
+
+
+def test_dcmac_sync_and_rts_vectors() -> None:
+    sync = DcMacFrame(DcMacType.SYNC, src=0, dst=0xF, ack_mask=0x02)
+    assert encode_dcmac(sync) == h("55 0F 00 02 0C 73")
+    assert inspect_dcmac(h("55 0F 00 02 0C 73")) == (sync, True)
+    rts = DcMacFrame(DcMacType.RTS, src=1, dst=0, size_bytes=58)
+    assert encode_dcmac(rts) == h("55 10 01 00 1D EF 0B")
+    assert inspect_dcmac(h("55 10 01 00 1D EF 0B")) == (rts, True)

@@ -8,10 +8,14 @@ The object names are part of UMCI's interface (scripts parse them)::
              "order": {"type": "move", "x": 10, "y": -20, "z": 0, "r": 5,
                        "arm": true, "disarm": false, "mode": "stabilize"}}}
 
+The ``dcmac`` framing (the original multi-node MAC, :mod:`umci.stack.dcmac`) has a
+``"mac"`` object instead of a PDU: ``{"type": "rts", "ack_mask": 0, "size_bytes": 58}``.
+
 Single header bits (EISN, IC, OID, CLO, FT, LT, ISN, CI, EOID) are 0/1; flags with a
-meaning of their own (arm, mono, ready, ...) are booleans. The ``paper`` framing has no
-``src``/``dst``. A frame with no payload (a bare poll) has ``"pdu": null``. A frame
-whose payload is not a valid PDU has ``"pdu": null`` and an ``"error"``.
+meaning of their own (arm, mono, ready, ...) are booleans. Only the ``umci`` and
+``dcmac`` framings have ``src``/``dst``. A frame with no payload (a bare poll) has
+``"pdu": null``. A frame whose payload is not a valid PDU has ``"pdu": null`` and an
+``"error"``.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from umci.errors import DecodeError, EncodeError
+from umci.stack.dcmac import DcMacFrame, DcMacType, encode_dcmac, inspect_dcmac
 from umci.stack.frame import OPERATOR_ADDRESS, Frame, Framing, encode_frame, inspect_frame
 from umci.stack.operator_pdu import OperatorPdu, decode_operator_pdu, encode_operator_pdu
 from umci.stack.orders import (
@@ -148,11 +153,52 @@ def _parse_frame(data: bytes, framing: str) -> tuple[Framing, Frame, bool]:
     raise DecodeError("not a frame (" + "; ".join(errors) + ")")
 
 
+def dcmac_to_json(data: bytes) -> dict[str, Any]:
+    """Describe one frame of the original DcMac."""
+    frame, crc_ok = inspect_dcmac(data)
+    mac: dict[str, Any] = {"type": frame.type.name.lower()}
+    if frame.type is DcMacType.DATA:
+        mac["payload_hex"] = frame.payload.hex()
+    else:
+        mac["ack_mask"] = frame.ack_mask
+        if frame.type is not DcMacType.SYNC:
+            mac["size_bytes"] = frame.size_bytes
+    return {
+        "framing": "dcmac",
+        "src": frame.src,
+        "dst": frame.dst,
+        "length": len(frame.payload),
+        "crc_ok": crc_ok,
+        "mac": mac,
+    }
+
+
 def frame_to_json(data: bytes, framing: str = "auto", direction: str = "auto") -> dict[str, Any]:
-    """Describe one frame; DecodeError only when ``data`` is not a frame at all."""
-    found, frame, crc_ok = _parse_frame(bytes(data), framing)
+    """Describe one frame; DecodeError only when ``data`` is not a frame at all.
+
+    ``framing`` is ``umci``, ``paper``, ``waframe``, ``dcmac``, or ``auto``: the
+    first whose CRC matches, trying DcMac last (it is only in captures of the original).
+    """
+    data = bytes(data)
+    if framing == "dcmac":
+        return dcmac_to_json(data)
+    try:
+        found, frame, crc_ok = _parse_frame(data, framing)
+    except DecodeError:
+        if framing != "auto":
+            raise
+        found, frame, crc_ok = None, Frame(b""), False
+    if not crc_ok and framing == "auto":
+        try:
+            dcmac = dcmac_to_json(data)
+        except DecodeError:
+            dcmac = None
+        if dcmac is not None and (dcmac["crc_ok"] or found is None):
+            return dcmac
+    if found is None:
+        raise DecodeError("not a umci, paper, waframe or dcmac frame", field="frame", offset=0)
     out: dict[str, Any] = {"framing": found.value}
-    if found is Framing.UMCI:
+    if frame.src is not None:
         out.update(src=frame.src, dst=frame.dst)
     out.update(length=len(frame.payload), crc_ok=crc_ok)
     directions = _guess_direction(frame) if direction == "auto" else [Direction(direction)]
@@ -276,14 +322,22 @@ class _RovPduJ(_Strict):
     trunk_hex: str = ""
 
 
+class _MacJ(_Strict):
+    type: Literal["sync", "rts", "cts", "data"]
+    ack_mask: int = 0
+    size_bytes: int = 0
+    payload_hex: str = ""
+
+
 class _FrameJ(_Strict):
-    framing: Literal["umci", "paper"] = "umci"
+    framing: Literal["umci", "paper", "waframe", "dcmac"] = "umci"
     src: int | None = None
     dst: int | None = None
     length: int | None = None
     crc_ok: bool | None = None
     direction: Literal["op2rov", "rov2op"] | None = None
     pdu: dict[str, Any] | None = None
+    mac: _MacJ | None = None
     error: str | None = None
 
 
@@ -303,6 +357,29 @@ def _order_from_json(o: _OrderJ) -> Order:
     return NoOrder()
 
 
+def _hex(text: str, field: str) -> bytes:
+    try:
+        return bytes.fromhex(text)
+    except ValueError:
+        raise EncodeError(f"{text!r} is not hex", field=field) from None
+
+
+def _dcmac_from_json(frame_j: _FrameJ) -> bytes:
+    if frame_j.mac is None or frame_j.src is None or frame_j.dst is None:
+        raise EncodeError("a dcmac frame needs src, dst and mac", field="mac")
+    mac = frame_j.mac
+    return encode_dcmac(
+        DcMacFrame(
+            DcMacType[mac.type.upper()],
+            frame_j.src,
+            frame_j.dst,
+            mac.ack_mask,
+            mac.size_bytes,
+            _hex(mac.payload_hex, "mac.payload_hex"),
+        )
+    )
+
+
 def _payload_from_json(pdu: dict[str, Any], direction: str | None) -> bytes:
     if direction is None:
         direction = "op2rov" if "order" in pdu else "rov2op"
@@ -320,10 +397,7 @@ def _payload_from_json(pdu: dict[str, Any], direction: str | None) -> bytes:
         )
     rov = _RovPduJ.model_validate(pdu)
     s = rov.status
-    try:
-        trunk = bytes.fromhex(rov.trunk_hex)
-    except ValueError:
-        raise EncodeError(f"{rov.trunk_hex!r} is not hex", field="pdu.trunk_hex") from None
+    trunk = _hex(rov.trunk_hex, "pdu.trunk_hex")
     status = RovStatus(
         s.ready, s.eoid, s.loc, s.hold_heading, s.armed, NavMode[s.mode.upper()],
         s.x_m, s.y_m, s.z_m, s.heading_deg, s.roll_deg, s.pitch_deg,
@@ -350,6 +424,8 @@ def frame_from_json(obj: Any) -> bytes:
     """
     try:
         frame_j = _FrameJ.model_validate(obj)
+        if frame_j.framing == "dcmac":
+            return _dcmac_from_json(frame_j)
         payload = b"" if frame_j.pdu is None else _payload_from_json(frame_j.pdu, frame_j.direction)
     except ValidationError as exc:
         raise EncodeError(_pydantic_message(exc)) from None
@@ -357,6 +433,4 @@ def frame_from_json(obj: Any) -> bytes:
         raise EncodeError(
             f"{frame_j.length} does not match the {len(payload)}-byte PDU", field="length"
         )
-    if frame_j.framing == "paper":
-        return encode_frame(Frame(payload), Framing.PAPER)
-    return encode_frame(Frame(payload, frame_j.src, frame_j.dst), Framing.UMCI)
+    return encode_frame(Frame(payload, frame_j.src, frame_j.dst), frame_j.framing)

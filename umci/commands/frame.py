@@ -37,10 +37,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     decode.add_argument("hex", metavar="HEX", help="the frame's bytes in hex, or '-'")
     decode.add_argument(
         "--framing",
-        choices=["auto", "umci", "paper"],
+        choices=["auto", "umci", "paper", "waframe", "dcmac"],
         default="auto",
         help="umci: 0x55, SRC|DST, length, payload, CRC; paper: the original "
-        "VariableLengthPacket (no addresses); auto: the one whose CRC matches (default)",
+        "VariableLengthPacket (no addresses); waframe: the original's 2021 frame (three "
+        "0x55); dcmac: the original multi-node MAC; auto: the one whose CRC matches "
+        "(default)",
     )
     decode.add_argument(
         "--direction",

@@ -2,11 +2,11 @@
 
 A serial line gives bytes in chunks of any size, with noise, half frames after a
 reconnection, modem chatter and payload bytes that happen to equal the preamble.
-:class:`Deframer` keeps what it has not decided on yet and, for every ``0x55``,
-reads the length, waits for the whole frame and checks the CRC. A frame that fails
-is a false start: scanning resumes one byte after its preamble, so a good frame
-hidden inside the bytes of a false one (after garbage, a corrupted length byte or a
-stray ``0x55``) is still found.
+:class:`Deframer` keeps what it has not decided on yet and, for every preamble
+(``0x55``; three of them in the ``waframe`` framing), reads the length, waits for the
+whole frame and checks the CRC. A frame that fails is a false start: scanning
+resumes one byte after its preamble, so a good frame hidden inside the bytes of a
+false one (after garbage, a corrupted length byte or a stray ``0x55``) is still found.
 
 A corrupted length can make the deframer wait for bytes that belong to the next
 frames; they are not lost, only held until enough bytes arrive to reject the false
@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from umci.stack.crc import crc16_ok
-from umci.stack.frame import MAX_PAYLOAD, PREAMBLE, Frame, Framing, frame_format, inspect_frame
+from umci.stack.frame import MAX_PAYLOAD, Frame, Framing, frame_format, inspect_frame
 
 
 @dataclass
@@ -67,10 +67,12 @@ class Deframer:
         frames: list[Frame] = []
         pos, end = 0, len(buf)
         while pos < end:
-            start = buf.find(PREAMBLE, pos)
+            start = buf.find(fmt.preamble, pos)
             if start < 0:
-                stats.bytes_skipped += end - pos
-                pos = end
+                # Keep a tail that may be the start of a multi-byte preamble.
+                keep = 0 if flush else self._preamble_prefix(buf, pos, end)
+                stats.bytes_skipped += end - keep - pos
+                pos = end - keep
                 break
             stats.bytes_skipped += start - pos
             pos = start
@@ -103,3 +105,11 @@ class Deframer:
             pos += size
         del buf[:pos]
         return frames
+
+    def _preamble_prefix(self, buf: bytearray, pos: int, end: int) -> int:
+        """Length of the longest tail of ``buf[pos:end]`` that begins the preamble."""
+        preamble = self._fmt.preamble
+        for n in range(min(len(preamble) - 1, end - pos), 0, -1):
+            if buf[end - n : end] == preamble[:n]:
+                return n
+        return 0

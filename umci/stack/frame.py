@@ -1,18 +1,22 @@
 """Link frames: the bytes that travel through the water around each RCP PDU.
 
-Two framings share one preamble and checksum:
+Three framings share the checksum, CRC-16/XMODEM sent high byte first:
 
 ``umci`` (the default profile, the paper's routing frame)::
 
-    0x55 | SRC:4 DST:4 | LEN | payload (LEN bytes) | CRC-16/XMODEM over SRC/DST, LEN, payload
+    0x55 | SRC:4 DST:4 | LEN | payload (LEN bytes) | CRC over SRC/DST, LEN, payload
 
 ``paper`` (the original ``VariableLengthPacket``, kept to reproduce the paper)::
 
-    0x55 | LEN | payload (LEN bytes) | CRC-16/XMODEM over the payload only
+    0x55 | LEN | payload (LEN bytes) | CRC over the payload only
 
-The paper framing has no addresses on the wire and leaves the length byte outside
-the CRC (a known weakness the ``umci`` framing fixes). Both put the CRC high byte
-first. Address 0 is the operator, 1..14 are ROVs, 15 is broadcast.
+``waframe`` (the original's last frame, ``WAFrame``, 2021; read for captures)::
+
+    0x55 0x55 0x55 | LEN | payload (LEN bytes) | CRC over preamble, LEN, payload
+
+Only the ``umci`` framing has addresses on the wire; the paper framing also leaves
+the length byte outside the CRC (a weakness the ``umci`` framing fixes). Address 0
+is the operator, 1..14 are ROVs, 15 is broadcast.
 """
 
 from __future__ import annotations
@@ -34,14 +38,22 @@ class Framing(str, enum.Enum):
 
     UMCI = "umci"
     PAPER = "paper"
+    WAFRAME = "waframe"
 
 
 @dataclass(frozen=True)
 class FrameFormat:
-    """Where a framing keeps its length byte and what its CRC covers."""
+    """A framing's preamble, whether addresses follow it, and what its CRC covers."""
 
-    length_index: int
+    preamble: bytes
+    has_addresses: bool
+    #: index of the first byte the CRC covers
     crc_from: int
+
+    @property
+    def length_index(self) -> int:
+        """Index of the length byte."""
+        return len(self.preamble) + self.has_addresses
 
     @property
     def header_size(self) -> int:
@@ -59,8 +71,9 @@ class FrameFormat:
 
 
 FORMATS = {
-    Framing.UMCI: FrameFormat(length_index=2, crc_from=1),
-    Framing.PAPER: FrameFormat(length_index=1, crc_from=2),
+    Framing.UMCI: FrameFormat(bytes((PREAMBLE,)), has_addresses=True, crc_from=1),
+    Framing.PAPER: FrameFormat(bytes((PREAMBLE,)), has_addresses=False, crc_from=2),
+    Framing.WAFRAME: FrameFormat(bytes((PREAMBLE,)) * 3, has_addresses=False, crc_from=0),
 }
 
 
@@ -89,19 +102,20 @@ def _check_address(name: str, value: int | None) -> int:
 def encode_frame(frame: Frame, framing: Framing | str = Framing.UMCI) -> bytes:
     """The bytes of ``frame`` in ``framing``."""
     framing = Framing(framing)
+    fmt = FORMATS[framing]
     payload = bytes(frame.payload)
     if len(payload) > MAX_PAYLOAD:
         raise EncodeError(f"{len(payload)} bytes is more than {MAX_PAYLOAD}", field="payload")
-    if framing is Framing.UMCI:
+    if fmt.has_addresses:
         src = _check_address("src", frame.src)
         dst = _check_address("dst", frame.dst)
-        header = bytes((PREAMBLE, (src << 4) | dst, len(payload)))
+        addresses = bytes(((src << 4) | dst,))
+    elif frame.src is not None or frame.dst is not None:
+        raise EncodeError(f"the {framing.value} framing carries no addresses", field="src")
     else:
-        if frame.src is not None or frame.dst is not None:
-            raise EncodeError("the paper framing carries no addresses", field="src")
-        header = bytes((PREAMBLE, len(payload)))
-    body = header + payload
-    return body + crc16_bytes(body[FORMATS[framing].crc_from :])
+        addresses = b""
+    body = fmt.preamble + addresses + bytes((len(payload),)) + payload
+    return body + crc16_bytes(body[fmt.crc_from :])
 
 
 def inspect_frame(data: bytes, framing: Framing | str = Framing.UMCI) -> tuple[Frame, bool]:
@@ -120,8 +134,12 @@ def inspect_frame(data: bytes, framing: Framing | str = Framing.UMCI) -> tuple[F
             field="frame",
             offset=0,
         )
-    if data[0] != PREAMBLE:
-        raise DecodeError(f"0x{data[0]:02X} is not the preamble 0x55", field="preamble", offset=0)
+    if not data.startswith(fmt.preamble):
+        raise DecodeError(
+            f"{data[: len(fmt.preamble)].hex()} is not the preamble {fmt.preamble.hex()}",
+            field="preamble",
+            offset=0,
+        )
     length = data[fmt.length_index]
     if len(data) != fmt.size(length):
         raise DecodeError(
@@ -132,9 +150,10 @@ def inspect_frame(data: bytes, framing: Framing | str = Framing.UMCI) -> tuple[F
         )
     payload = data[fmt.header_size : fmt.header_size + length]
     crc_ok = crc16_ok(data[fmt.crc_from :])
-    if framing is Framing.PAPER:
+    if not fmt.has_addresses:
         return Frame(payload), crc_ok
-    return Frame(payload, src=data[1] >> 4, dst=data[1] & 0x0F), crc_ok
+    address = data[fmt.length_index - 1]
+    return Frame(payload, src=address >> 4, dst=address & 0x0F), crc_ok
 
 
 def decode_frame(data: bytes, framing: Framing | str = Framing.UMCI) -> Frame:

@@ -6,6 +6,7 @@ the two equal), so the specification is written from the declarations themselves
 
 from __future__ import annotations
 
+from umci.stack import dcmac
 from umci.stack.bits import Layout
 from umci.stack.operator_pdu import IMAGE_FLAGS, ORDER_CONTROL
 from umci.stack.orders import ORDER_CLASSES
@@ -14,9 +15,10 @@ from umci.stack.status import STATUS
 
 
 def all_layouts() -> list[Layout]:
-    """The operator PDU's tables, each order body, then the ROV PDU's tables."""
+    """The operator PDU's tables, each order body, the ROV PDU's, then the original DcMac's."""
     bodies = [cls.LAYOUT for cls in ORDER_CLASSES.values() if cls.LAYOUT.size]
-    return [IMAGE_FLAGS, ORDER_CONTROL, *bodies, INFO, STATUS, TRUNK_INFO]
+    mac = [dcmac.HEADER, dcmac.SYNC, dcmac.REQUEST, dcmac.DATA_LENGTH]
+    return [IMAGE_FLAGS, ORDER_CONTROL, *bodies, INFO, STATUS, TRUNK_INFO, *mac]
 
 
 def render_markdown() -> str:

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
+from tests.helpers import MOVE_PDU_JSON, run_umci
 from umci import __version__
 
 STATUS_HEX = "897B00D3FFFA00877FEC0180"
@@ -27,19 +26,8 @@ STATUS_JSON = {
 }
 
 
-def umci(*args: str, stdin: str = "") -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "umci", *args],
-        input=stdin,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
-
-
 def decode(hex_text: str, *options: str) -> dict[str, object]:
-    result = umci("frame", "decode", hex_text, *options)
+    result = run_umci("frame", "decode", hex_text, *options)
     assert result.returncode == 0, result.stderr
     obj = json.loads(result.stdout)
     assert isinstance(obj, dict)
@@ -47,10 +35,10 @@ def decode(hex_text: str, *options: str) -> dict[str, object]:
 
 
 def test_version_and_help() -> None:
-    assert umci("--version").stdout.strip() == f"umci {__version__}"
+    assert run_umci("--version").stdout.strip() == f"umci {__version__}"
     for args in (["--help"], ["frame", "--help"], ["frame", "decode", "--help"],
                  ["frame", "encode", "--help"], ["config", "--help"]):  # fmt: skip
-        result = umci(*args)
+        result = run_umci(*args)
         assert result.returncode == 0
         assert "usage: umci" in result.stdout
 
@@ -62,23 +50,7 @@ def test_paper_move_vector() -> None:
         "length": 7,
         "crc_ok": True,
         "direction": "op2rov",
-        "pdu": {
-            "eisn": 0,
-            "ic": 0,
-            "rit": 0,
-            "oid": 1,
-            "clo": 0,
-            "order": {
-                "type": "move",
-                "x": 10,
-                "y": -20,
-                "z": 0,
-                "r": 5,
-                "arm": True,
-                "disarm": False,
-                "mode": "stabilize",
-            },
-        },
+        "pdu": MOVE_PDU_JSON,
     }
     # The same frame is found without being told its framing.
     assert decode("5507008 10AEC00058162AA") == obj
@@ -117,8 +89,8 @@ def test_rov_reply_vectors() -> None:
     ],
 )
 def test_decode_then_encode_gives_the_bytes_back(hex_frame: str) -> None:
-    decoded = umci("frame", "decode", hex_frame)
-    encoded = umci("frame", "encode", stdin=decoded.stdout)
+    decoded = run_umci("frame", "decode", hex_frame)
+    encoded = run_umci("frame", "encode", stdin=decoded.stdout)
     assert encoded.returncode == 0, encoded.stderr
     assert encoded.stdout.strip() == hex_frame.replace(" ", "").lower()
 
@@ -126,14 +98,14 @@ def test_decode_then_encode_gives_the_bytes_back(hex_frame: str) -> None:
 def test_encode_goto_and_image_settings_vectors() -> None:
     goto = {"framing": "paper", "pdu": {"oid": 1, "order": {
         "type": "goto", "x_m": 1.5, "y_m": -2.25, "z_m": 3.0, "heading_deg": 90}}}  # fmt: skip
-    out = umci("frame", "encode", stdin=json.dumps(goto))
+    out = run_umci("frame", "encode", stdin=json.dumps(goto))
     assert out.returncode == 0, out.stderr
     # 0x55, length 10, image flags 0, then the reference's OperatorMessageV2 bytes.
     assert out.stdout.strip()[:24] == "550a00" + "86" + "96001fff2c015a00"
     settings = {"src": 0, "dst": 1, "pdu": {"order": {
         "type": "image_settings", "roi": [10, 20, 300, 200], "shift": 3, "mono": True,
         "size_bytes": 398}}}  # fmt: skip
-    out = umci("frame", "encode", stdin=json.dumps(settings))
+    out = run_umci("frame", "encode", stdin=json.dumps(settings))
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip()[6:26] == "0004" + "028144b0c831018e"
 
@@ -144,7 +116,7 @@ def test_issue_example_json_encodes() -> None:
         '"pdu":{"eisn":0,"ic":0,"rit":0,"oid":1,"clo":0,"order":{"type":"move","x":10,'
         '"y":-20,"z":0,"r":5,"arm":true,"disarm":false,"mode":"stabilize"}}}'
     )
-    out = umci("frame", "encode", stdin=example)
+    out = run_umci("frame", "encode", stdin=example)
     assert out.returncode == 0, out.stderr
     assert decode(out.stdout.strip()) == json.loads(example)
 
@@ -164,7 +136,7 @@ def test_issue_example_json_encodes() -> None:
     ],
 )
 def test_encode_errors_are_one_line(stdin: str, message: str) -> None:
-    out = umci("frame", "encode", stdin=stdin)
+    out = run_umci("frame", "encode", stdin=stdin)
     assert out.returncode == 2
     assert message in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
@@ -172,14 +144,14 @@ def test_encode_errors_are_one_line(stdin: str, message: str) -> None:
 
 
 def test_decode_errors() -> None:
-    bad_hex = umci("frame", "decode", "55zz")
+    bad_hex = run_umci("frame", "decode", "55zz")
     assert bad_hex.returncode == 2
     assert "not hexadecimal" in bad_hex.stderr
-    short = umci("frame", "decode", "5501")
+    short = run_umci("frame", "decode", "5501")
     assert short.returncode == 2
     assert "Traceback" not in short.stderr
     # A well-framed payload that is no PDU: JSON with an error, exit status 1.
-    junk = umci("frame", "decode", "550101ff1af1", "--framing", "umci")
+    junk = run_umci("frame", "decode", "550101ff1af1", "--framing", "umci")
     assert junk.returncode == 1
     obj = json.loads(junk.stdout)
     assert obj["crc_ok"] is True
@@ -194,12 +166,12 @@ def test_bad_crc_is_reported_not_hidden() -> None:
 
 
 def test_decode_many_from_stdin_and_layouts() -> None:
-    out = umci(
+    out = run_umci(
         "frame", "decode", "-", stdin="55070081 0AEC00058162AA\n\n550E0C" + STATUS_HEX + "001705\n"
     )
     assert out.returncode == 0
     assert [json.loads(x)["direction"] for x in out.stdout.splitlines()] == ["op2rov", "rov2op"]
-    layouts = umci("frame", "layouts")
+    layouts = run_umci("frame", "layouts")
     assert layouts.returncode == 0
     assert "### status (12 bytes)" in layouts.stdout
     assert "| 13 signed | roll_deg | -180..180 |" in layouts.stdout
@@ -219,5 +191,5 @@ def test_original_frames_of_later_versions() -> None:
     }
     rts = decode("55 10 01 00 1D EF 0B", "--framing", "dcmac")
     assert rts["mac"] == {"type": "rts", "ack_mask": 0, "size_bytes": 58}
-    again = umci("frame", "encode", stdin=json.dumps(rts))
+    again = run_umci("frame", "encode", stdin=json.dumps(rts))
     assert again.stdout.strip() == "551001001def0b"

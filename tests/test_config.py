@@ -8,19 +8,16 @@ from __future__ import annotations
 
 import itertools
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.helpers import ROOT, run_umci
 from umci import config
 from umci.config import Medium, Role, Scenario
 from umci.errors import ConfigError
-
-ROOT = Path(__file__).resolve().parent.parent
 
 #: A small valid scenario: operator -acoustic-> rov1 (relay) -RF-> rov2.
 BASE = """\
@@ -663,19 +660,8 @@ def test_base_is_valid_and_roles_resolve() -> None:
 # The command, as a real process
 
 
-def umci(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "umci", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
-
-
 def test_check_prints_the_tree_and_the_resolved_scenario() -> None:
-    result = umci("config", "check", "deploy/twinbot.yaml")
+    result = run_umci("config", "check", "deploy/twinbot.yaml")
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
     comments = [line for line in result.stdout.splitlines() if line.startswith("#")]
@@ -691,7 +677,7 @@ def test_check_reports_each_problem_on_one_line(tmp_path: Path) -> None:
     text = edit("udpin:127.0.0.1:14551", "udpin:nowhere", text)
     path = tmp_path / "broken.yaml"
     path.write_text(text)
-    result = umci("config", "check", str(path))
+    result = run_umci("config", "check", str(path))
     assert result.returncode == 2
     assert result.stdout == ""
     assert "Traceback" not in result.stderr
@@ -702,25 +688,25 @@ def test_check_reports_each_problem_on_one_line(tmp_path: Path) -> None:
 
 
 def test_check_of_a_missing_file() -> None:
-    result = umci("config", "check", "deploy/nowhere.yaml")
+    result = run_umci("config", "check", "deploy/nowhere.yaml")
     assert result.returncode == 2
     assert result.stderr == "umci config: error: deploy/nowhere.yaml: no such scenario file\n"
 
 
 def test_show_prints_the_default_resolved_or_raw() -> None:
-    resolved = umci("config", "show")
+    resolved = run_umci("config", "show")
     assert resolved.returncode == 0, resolved.stderr
     assert config.parse_scenario(resolved.stdout) == config.load_default()
-    raw = umci("config", "show", "--raw")
+    raw = run_umci("config", "show", "--raw")
     assert raw.returncode == 0, raw.stderr
     assert raw.stdout == config.packaged_text()
-    merbots = umci("config", "show", "merbots")
+    merbots = run_umci("config", "show", "merbots")
     assert config.parse_scenario(merbots.stdout) == config.load_packaged("merbots")
 
 
 def test_help_explains_the_subcommands() -> None:
-    result = umci("config", "--help")
+    result = run_umci("config", "--help")
     assert result.returncode == 0
     assert "check" in result.stdout
     assert "show" in result.stdout
-    assert "FILE:LINE" in umci("config", "check", "--help").stdout
+    assert "FILE:LINE" in run_umci("config", "check", "--help").stdout

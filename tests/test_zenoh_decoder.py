@@ -14,6 +14,7 @@ from pathlib import Path
 import msgpack
 import zenoh
 
+from tests.helpers import MOVE_PDU_JSON
 from umci import keys
 from umci.stack.frame import Frame, encode_frame
 from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
@@ -29,23 +30,7 @@ EXPECTED = {
     "length": 7,
     "crc_ok": True,
     "direction": "op2rov",
-    "pdu": {
-        "eisn": 0,
-        "ic": 0,
-        "rit": 0,
-        "oid": 1,
-        "clo": 0,
-        "order": {
-            "type": "move",
-            "x": 10,
-            "y": -20,
-            "z": 0,
-            "r": 5,
-            "arm": True,
-            "disarm": False,
-            "mode": "stabilize",
-        },
-    },
+    "pdu": MOVE_PDU_JSON,
 }
 
 

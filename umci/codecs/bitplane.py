@@ -1,0 +1,537 @@
+"""DEBT's embedded bitplane coder: set partitioning plus context-adaptive arithmetic coding.
+
+The coder sees the quantised wavelet magnitudes of every subband of every component
+as one flat array (see :func:`run` for the layout) and codes them bitplane by
+bitplane, from the top plane down, in three passes per plane (the fractional
+bitplanes of EBCOT, which put the bits that buy most quality first):
+
+1. *propagation*: insignificant coefficients next to a significant one (the likeliest
+   to become significant) get a significance bit, and a sign bit if they turn;
+2. *refinement*: coefficients significant since an earlier plane get their next bit;
+3. *cleanup*: what is left, through a quadtree per subband (SPECK/EZBC style set
+   partitioning): one bit says whether a block holds a newly significant coefficient,
+   so large empty areas cost a bit or two per plane.
+
+Every bit goes through an adaptive binary range coder with contexts from the
+neighbourhood (EBCOT's significance, sign and refinement contexts), the parent
+coefficient in the next coarser subband, and, for quadtree nodes, their level and
+significant neighbours.
+
+The stream is embedded: the encoder stops when the output reaches its byte budget,
+and the decoder stops before the first decision that would need a byte it does not
+have. Every decision the decoder takes from real bytes is the encoder's, so any
+prefix decodes to exactly the coefficients its bits describe, and decoding more
+bytes only adds bits. Encoder and decoder share this one module (``decoding``
+chooses), so their control flow cannot drift apart.
+
+Compiled with numba: about a hundred thousand context-coded decisions per image are
+far too many for the Python interpreter within the 50 ms an image may take.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Columns of the per-subband table ``bands``.
+B_OFF, B_H, B_W, B_ORIENT, B_CCLASS, B_PARENT, B_SAMERES, B_LEVELS = range(8)
+BAND_COLUMNS = 8
+#: Quadtree levels above the coefficients, at most (a 4096-wide subband needs 12).
+MAX_TREE = 13
+ORIENT_LL, ORIENT_HL, ORIENT_LH, ORIENT_HH = range(4)
+
+# Range coder state, in one int64 array so numba functions can share it.
+S_LOW, S_RANGE, S_CACHE, S_CACHE_SIZE, S_POS, S_CODE, S_EXHAUSTED, S_SKIP, S_LIMIT = range(9)
+STATE_SIZE = 9
+TOP = np.int64(1) << 32
+RANGE_MIN = np.int64(1) << 24
+PROB_BITS = 16
+PROB_ONE = np.int64(1) << PROB_BITS
+PROB_MARGIN = 32
+#: Counts are halved above this total (in half-units), so the model keeps adapting.
+COUNT_LIMIT = 600
+
+# Context layout.
+N_SIG = 2 * 3 * 2 * 9
+N_SIGN = 2 * 5
+N_REF = 2 * 3
+N_NODE = 2 * 8 * 3 * 2
+CTX_SIG = 0
+CTX_SIGN = CTX_SIG + N_SIG
+CTX_REF = CTX_SIGN + N_SIGN
+CTX_NODE = CTX_REF + N_REF
+N_CONTEXTS = CTX_NODE + N_NODE
+
+#: Reconstruction inside the last known interval: newly significant magnitudes lie
+#: low in their interval (wavelet coefficients are roughly Laplacian), refined ones
+#: nearer the middle.
+BIAS_SIGNIFICANT = 0.375
+BIAS_REFINED = 0.5
+
+
+def new_state(limit: int) -> np.ndarray:
+    """A fresh range coder state; ``limit`` is the byte budget of the coded part."""
+    st = np.zeros(STATE_SIZE, np.int64)
+    st[S_RANGE] = 0xFFFFFFFF
+    st[S_CACHE_SIZE] = 1
+    st[S_SKIP] = 1  # the first byte out of the coder is always 0: not sent
+    st[S_LIMIT] = limit
+    return st
+
+
+def new_contexts() -> np.ndarray:
+    """Counts (in half-units) of zeros and ones per context: the KT estimator's 1/2, 1/2."""
+    return np.ones((N_CONTEXTS, 2), np.int64)
+
+
+@njit(cache=True, inline="always")
+def _prob0(ctx: np.ndarray, c: int) -> int:
+    p = (ctx[c, 0] << PROB_BITS) // (ctx[c, 0] + ctx[c, 1])
+    return min(max(p, PROB_MARGIN), PROB_ONE - PROB_MARGIN)
+
+
+@njit(cache=True, inline="always")
+def _adapt(ctx: np.ndarray, c: int, bit: int) -> None:
+    ctx[c, bit] += 2
+    if ctx[c, 0] + ctx[c, 1] > COUNT_LIMIT:
+        ctx[c, 0] = (ctx[c, 0] + 1) >> 1
+        ctx[c, 1] = (ctx[c, 1] + 1) >> 1
+
+
+@njit(cache=True)
+def _shift_low(st: np.ndarray, buf: np.ndarray) -> None:
+    low = st[S_LOW]
+    if low < 0xFF000000 or low >= TOP:
+        carry = low >> 32
+        temp = st[S_CACHE]
+        while True:
+            if st[S_SKIP]:
+                st[S_SKIP] = 0
+            elif st[S_POS] < buf.shape[0]:
+                buf[st[S_POS]] = (temp + carry) & 0xFF
+                st[S_POS] += 1
+            temp = 0xFF
+            st[S_CACHE_SIZE] -= 1
+            if st[S_CACHE_SIZE] == 0:
+                break
+        st[S_CACHE] = (low >> 24) & 0xFF
+    st[S_CACHE_SIZE] += 1
+    st[S_LOW] = (low & 0x00FFFFFF) << 8
+
+
+@njit(cache=True)
+def _encode(st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, c: int, bit: int) -> int:
+    """Code ``bit`` in context ``c``; -1 once the budget is used up (stop coding)."""
+    if st[S_POS] >= st[S_LIMIT]:
+        return -1
+    bound = (st[S_RANGE] >> PROB_BITS) * _prob0(ctx, c)
+    if bit == 0:
+        st[S_RANGE] = bound
+    else:
+        st[S_LOW] += bound
+        st[S_RANGE] -= bound
+    while st[S_RANGE] < RANGE_MIN:
+        st[S_RANGE] <<= 8
+        _shift_low(st, buf)
+    _adapt(ctx, c, bit)
+    return bit
+
+
+@njit(cache=True)
+def _fetch(st: np.ndarray, buf: np.ndarray) -> bool:
+    """Shift the next byte into the decoder's window; False when there is none."""
+    if st[S_POS] >= st[S_LIMIT]:
+        st[S_EXHAUSTED] = 1
+        return False
+    st[S_CODE] = ((st[S_CODE] << 8) | buf[st[S_POS]]) & 0xFFFFFFFF
+    st[S_POS] += 1
+    return True
+
+
+@njit(cache=True)
+def start_decoder(st: np.ndarray, buf: np.ndarray) -> None:
+    """Fill the decoder's 4-byte window."""
+    for _ in range(4):
+        if not _fetch(st, buf):
+            return
+
+
+@njit(cache=True)
+def _decode(st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, c: int) -> int:
+    """The next bit in context ``c``; -1 when the window would need a missing byte."""
+    if st[S_EXHAUSTED]:
+        return -1
+    bound = (st[S_RANGE] >> PROB_BITS) * _prob0(ctx, c)
+    if st[S_CODE] < bound:
+        st[S_RANGE] = bound
+        bit = 0
+    else:
+        st[S_CODE] -= bound
+        st[S_RANGE] -= bound
+        bit = 1
+    while st[S_RANGE] < RANGE_MIN:
+        st[S_RANGE] <<= 8
+        if not _fetch(st, buf):
+            break
+    _adapt(ctx, c, bit)
+    return bit
+
+
+@njit(cache=True)
+def flush(st: np.ndarray, buf: np.ndarray) -> None:
+    """Write out what the encoder still holds (when every plane was coded in budget)."""
+    for _ in range(5):
+        _shift_low(st, buf)
+
+
+@njit(cache=True, inline="always")
+def _code(
+    decoding: bool, st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, c: int, bit: int
+) -> int:
+    if decoding:
+        return _decode(st, buf, ctx, c)
+    return _encode(st, buf, ctx, c, bit)
+
+
+@njit(cache=True, inline="always")
+def _sig_context(h: int, v: int, d: int, orient: int) -> int:
+    """EBCOT's nine significance contexts from neighbour counts."""
+    if orient == ORIENT_HL:
+        h, v = v, h
+    if orient == ORIENT_HH:
+        hv = h + v
+        if d >= 3:
+            return 8
+        if d == 2:
+            return 7 if hv >= 1 else 6
+        if d == 1:
+            return 5 if hv >= 2 else (4 if hv == 1 else 3)
+        return 2 if hv >= 2 else hv
+    if h == 2:
+        return 8
+    if h == 1:
+        return 7 if v >= 1 else (6 if d >= 1 else 5)
+    if v == 2:
+        return 4
+    if v == 1:
+        return 3
+    return 2 if d >= 2 else d
+
+
+@njit(cache=True)
+def tree_shapes(bands: np.ndarray, tree: np.ndarray) -> int:
+    """Fill ``tree[b, k] = (offset, rows, cols)`` of every quadtree level; return the node count."""
+    total = 0
+    for b in range(bands.shape[0]):
+        h, w = bands[b, B_H], bands[b, B_W]
+        k = 0
+        while h > 1 or w > 1:
+            h, w = (h + 1) // 2, (w + 1) // 2
+            k += 1
+            tree[b, k, 0], tree[b, k, 1], tree[b, k, 2] = total, h, w
+            total += h * w
+        bands[b, B_LEVELS] = k
+    return total
+
+
+@njit(cache=True)
+def node_maxima(bands: np.ndarray, tree: np.ndarray, mag: np.ndarray, nodemax: np.ndarray) -> None:
+    """The largest magnitude under every quadtree node (the encoder's set tests)."""
+    for b in range(bands.shape[0]):
+        off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
+        for k in range(1, bands[b, B_LEVELS] + 1):
+            base, kh, kw = tree[b, k, 0], tree[b, k, 1], tree[b, k, 2]
+            for i in range(kh):
+                for j in range(kw):
+                    m = 0
+                    for di in range(2):
+                        for dj in range(2):
+                            ci, cj = 2 * i + di, 2 * j + dj
+                            if k == 1:
+                                if ci < h and cj < w:
+                                    m = max(m, mag[off + ci * w + cj])
+                            else:
+                                pkh, pkw = tree[b, k - 1, 1], tree[b, k - 1, 2]
+                                if ci < pkh and cj < pkw:
+                                    m = max(m, nodemax[tree[b, k - 1, 0] + ci * pkw + cj])
+                    nodemax[base + i * kw + j] = m
+
+
+@njit(cache=True, inline="always")
+def _pixel_sig(sig: np.ndarray, bands: np.ndarray, b: int, i: int, j: int) -> int:
+    if b < 0 or i >= bands[b, B_H] or j >= bands[b, B_W]:
+        return 0
+    return sig[bands[b, B_OFF] + i * bands[b, B_W] + j]
+
+
+@njit(cache=True, inline="always")
+def _node_sig(
+    sig: np.ndarray, nodesig: np.ndarray, bands: np.ndarray, tree: np.ndarray,
+    b: int, k: int, i: int, j: int,
+) -> int:  # fmt: skip
+    if b < 0 or k > bands[b, B_LEVELS]:
+        return 0
+    if k == 0:
+        return _pixel_sig(sig, bands, b, i, j)
+    if i >= tree[b, k, 1] or j >= tree[b, k, 2]:
+        return 0
+    return nodesig[tree[b, k, 0] + i * tree[b, k, 2] + j]
+
+
+@njit(cache=True)
+def run(
+    decoding: bool,
+    bands: np.ndarray,
+    tree: np.ndarray,
+    top_plane: int,
+    mag: np.ndarray,
+    sign: np.ndarray,
+    nodemax: np.ndarray,
+    buf: np.ndarray,
+    st: np.ndarray,
+    ctx: np.ndarray,
+    sig: np.ndarray,
+    sig_plane: np.ndarray,
+    low_plane: np.ndarray,
+    known: np.ndarray,
+    nodesig: np.ndarray,
+) -> int:
+    """Code (or decode) planes ``top_plane`` .. 0; return the plane it stopped in (-1: all).
+
+    Layout: subband ``b`` holds ``bands[b, B_H] x bands[b, B_W]`` coefficients at
+    ``mag[bands[b, B_OFF]:]`` row by row, coarsest subbands first; its parent (the
+    subband one level coarser with the same orientation, or the LL band for the
+    coarsest details) is ``bands[b, B_PARENT]`` (-1 for none). The decoder fills
+    ``sign``, ``known`` (magnitude bits decoded), ``sig_plane`` (plane where each
+    coefficient became significant) and ``low_plane`` (lowest plane decoded).
+    """
+    nb = bands.shape[0]
+    coded_at = np.full(sig.shape[0], 127, np.int8)
+    # Significant coefficients per subband: a subband with none has nothing to
+    # propagate or refine, so its scans are skipped (high planes, empty chroma).
+    band_sig = np.zeros(nb, np.int64)
+    stack = np.empty((4 * MAX_TREE + 8, 3), np.int64)
+    for n in range(top_plane, -1, -1):
+        # 1. Propagation.
+        for b in range(nb):
+            off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
+            orient, cc, parent = bands[b, B_ORIENT], bands[b, B_CCLASS], bands[b, B_PARENT]
+            same = bands[b, B_SAMERES]
+            oclass = 2 if orient == ORIENT_HH else (1 if orient == ORIENT_HL else 0)
+            if band_sig[b] == 0:
+                continue
+            for i in range(h):
+                for j in range(w):
+                    idx = off + i * w + j
+                    if sig[idx]:
+                        continue
+                    hc, vc, dc = 0, 0, 0
+                    if j > 0:
+                        hc += sig[idx - 1]
+                    if j + 1 < w:
+                        hc += sig[idx + 1]
+                    if i > 0:
+                        vc += sig[idx - w]
+                        if j > 0:
+                            dc += sig[idx - w - 1]
+                        if j + 1 < w:
+                            dc += sig[idx - w + 1]
+                    if i + 1 < h:
+                        vc += sig[idx + w]
+                        if j > 0:
+                            dc += sig[idx + w - 1]
+                        if j + 1 < w:
+                            dc += sig[idx + w + 1]
+                    if hc + vc + dc == 0:
+                        continue
+                    coded_at[idx] = n
+                    pi, pj = (i, j) if same else (i >> 1, j >> 1)
+                    ps = _pixel_sig(sig, bands, parent, pi, pj)
+                    c = (
+                        CTX_SIG
+                        + ((cc * 3 + oclass) * 2 + ps) * 9
+                        + _sig_context(hc, vc, dc, orient)
+                    )
+                    bit = _code(decoding, st, buf, ctx, c, 0 if decoding else (mag[idx] >> n) & 1)
+                    if bit < 0:
+                        return n
+                    if bit:
+                        if _code_sign(decoding, st, buf, ctx, sig, sign, idx, i, j, h, w, cc) < 0:
+                            return n
+                        _became_significant(
+                            bands, tree, sig, sig_plane, low_plane, known, nodesig, band_sig,
+                            b, i, j, idx, n,
+                        )  # fmt: skip
+        # 2. Refinement.
+        for b in range(nb):
+            off, h, w, cc = bands[b, B_OFF], bands[b, B_H], bands[b, B_W], bands[b, B_CCLASS]
+            if band_sig[b] == 0:
+                continue
+            for i in range(h):
+                for j in range(w):
+                    idx = off + i * w + j
+                    if not sig[idx] or sig_plane[idx] <= n:
+                        continue
+                    if sig_plane[idx] == n + 1:
+                        near = 0
+                        for di in range(-1, 2):
+                            for dj in range(-1, 2):
+                                ii, jj = i + di, j + dj
+                                if (di or dj) and 0 <= ii < h and 0 <= jj < w:
+                                    near += sig[off + ii * w + jj]
+                        r = 1 if near else 0
+                    else:
+                        r = 2
+                    bit = _code(
+                        decoding, st, buf, ctx, CTX_REF + cc * 3 + r,
+                        0 if decoding else (mag[idx] >> n) & 1,
+                    )  # fmt: skip
+                    if bit < 0:
+                        return n
+                    known[idx] |= np.int64(bit) << n
+                    low_plane[idx] = n
+        # 3. Cleanup through each subband's quadtree.
+        for b in range(nb):
+            off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
+            orient, cc, parent = bands[b, B_ORIENT], bands[b, B_CCLASS], bands[b, B_PARENT]
+            same = bands[b, B_SAMERES]
+            oclass = 2 if orient == ORIENT_HH else (1 if orient == ORIENT_HL else 0)
+            depth = 0
+            stack[0, 0], stack[0, 1], stack[0, 2] = bands[b, B_LEVELS], 0, 0
+            depth = 1
+            while depth > 0:
+                depth -= 1
+                k, i, j = stack[depth, 0], stack[depth, 1], stack[depth, 2]
+                if k == 0:
+                    idx = off + i * w + j
+                    if sig[idx] or coded_at[idx] == n:
+                        continue
+                    hc, vc, dc = 0, 0, 0
+                    if j > 0:
+                        hc += sig[idx - 1]
+                    if j + 1 < w:
+                        hc += sig[idx + 1]
+                    if i > 0:
+                        vc += sig[idx - w]
+                        if j > 0:
+                            dc += sig[idx - w - 1]
+                        if j + 1 < w:
+                            dc += sig[idx - w + 1]
+                    if i + 1 < h:
+                        vc += sig[idx + w]
+                        if j > 0:
+                            dc += sig[idx + w - 1]
+                        if j + 1 < w:
+                            dc += sig[idx + w + 1]
+                    pi, pj = (i, j) if same else (i >> 1, j >> 1)
+                    ps = _pixel_sig(sig, bands, parent, pi, pj)
+                    c = (
+                        CTX_SIG
+                        + ((cc * 3 + oclass) * 2 + ps) * 9
+                        + _sig_context(hc, vc, dc, orient)
+                    )
+                    bit = _code(decoding, st, buf, ctx, c, 0 if decoding else (mag[idx] >> n) & 1)
+                    if bit < 0:
+                        return n
+                    if bit:
+                        if _code_sign(decoding, st, buf, ctx, sig, sign, idx, i, j, h, w, cc) < 0:
+                            return n
+                        _became_significant(
+                            bands, tree, sig, sig_plane, low_plane, known, nodesig, band_sig,
+                            b, i, j, idx, n,
+                        )  # fmt: skip
+                    continue
+                kh, kw = tree[b, k, 1], tree[b, k, 2]
+                node = tree[b, k, 0] + i * kw + j
+                if not nodesig[node]:
+                    near = 0
+                    for di in range(-1, 2):
+                        for dj in range(-1, 2):
+                            ii, jj = i + di, j + dj
+                            if (di or dj) and 0 <= ii < kh and 0 <= jj < kw:
+                                near += nodesig[tree[b, k, 0] + ii * kw + jj]
+                    pk = k if same else k - 1
+                    ps = _node_sig(sig, nodesig, bands, tree, parent, pk, i, j)
+                    c = CTX_NODE + ((cc * 8 + min(k, 7)) * 3 + min(near, 2)) * 2 + ps
+                    bit = _code(
+                        decoding,
+                        st,
+                        buf,
+                        ctx,
+                        c,
+                        0 if decoding else (1 if nodemax[node] >> n else 0),
+                    )
+                    if bit < 0:
+                        return n
+                    if not bit:
+                        continue
+                    nodesig[node] = 1
+                # Children, pushed in reverse so they are visited in raster order.
+                ch = h if k == 1 else tree[b, k - 1, 1]
+                cw = w if k == 1 else tree[b, k - 1, 2]
+                for q in range(3, -1, -1):
+                    ci, cj = 2 * i + (q >> 1), 2 * j + (q & 1)
+                    if ci < ch and cj < cw:
+                        stack[depth, 0], stack[depth, 1], stack[depth, 2] = k - 1, ci, cj
+                        depth += 1
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _code_sign(
+    decoding: bool, st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, sig: np.ndarray,
+    sign: np.ndarray, idx: int, i: int, j: int, h: int, w: int, cc: int,
+) -> int:  # fmt: skip
+    """EBCOT's sign coding: predicted from the signs of significant neighbours."""
+    hs, vs = 0, 0
+    if j > 0 and sig[idx - 1]:
+        hs += sign[idx - 1]
+    if j + 1 < w and sig[idx + 1]:
+        hs += sign[idx + 1]
+    if i > 0 and sig[idx - w]:
+        vs += sign[idx - w]
+    if i + 1 < h and sig[idx + w]:
+        vs += sign[idx + w]
+    hs, vs = max(-1, min(1, hs)), max(-1, min(1, vs))
+    if hs == 0:
+        sc, flip = (1, 1) if vs < 0 else ((1, 0) if vs > 0 else (0, 0))
+    else:
+        sc = 3 if vs == 0 else (4 if vs == hs else 2)
+        flip = 1 if hs < 0 else 0
+    negative = 1 if sign[idx] < 0 else 0
+    bit = _code(decoding, st, buf, ctx, CTX_SIGN + cc * 5 + sc, negative ^ flip)
+    if bit < 0:
+        return -1
+    if decoding:
+        sign[idx] = -1 if bit ^ flip else 1
+    return bit
+
+
+@njit(cache=True, inline="always")
+def _became_significant(
+    bands: np.ndarray, tree: np.ndarray, sig: np.ndarray, sig_plane: np.ndarray,
+    low_plane: np.ndarray, known: np.ndarray, nodesig: np.ndarray, band_sig: np.ndarray,
+    b: int, i: int, j: int, idx: int, n: int,
+) -> None:  # fmt: skip
+    band_sig[b] += 1
+    sig[idx] = 1
+    sig_plane[idx] = n
+    low_plane[idx] = n
+    known[idx] = np.int64(1) << n
+    for k in range(1, bands[b, B_LEVELS] + 1):
+        nodesig[tree[b, k, 0] + (i >> k) * tree[b, k, 2] + (j >> k)] = 1
+
+
+@njit(cache=True)
+def reconstruct(
+    sig: np.ndarray, sign: np.ndarray, sig_plane: np.ndarray, low_plane: np.ndarray,
+    known: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """Signed magnitudes from what was decoded, placed inside each coefficient's interval."""
+    out = np.zeros(sig.shape[0])
+    for idx in range(sig.shape[0]):
+        if sig[idx]:
+            bias = BIAS_SIGNIFICANT if low_plane[idx] == sig_plane[idx] else BIAS_REFINED
+            value = known[idx] + bias * (np.int64(1) << low_plane[idx])
+            out[idx] = value if sign[idx] > 0 else -value
+    return out

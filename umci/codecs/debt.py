@@ -1,0 +1,385 @@
+"""DEBT: a progressive wavelet image coder with regions of interest, for links of 1-2 kbit/s.
+
+The ROV sends its camera as 0.5-2 KB images in pieces, some lost. DEBT (after the
+MERBOTS coder of that name; this is a reconstruction, not bit-compatible) gives the
+operator three things:
+
+* the exact size: ``encode(image, max_bytes)`` returns at most ``max_bytes`` and
+  uses the budget;
+* an embedded stream: every prefix decodes to a coarser image, and quality only
+  grows with the prefix, so a client can show the image refining as trunks arrive;
+* regions of interest: rectangles whose coefficients are scaled by ``2**roi_shift``,
+  so they are coded earlier and better at the expense of the rest.
+
+Stream: a 6-byte header (:data:`HEADER`), 6 bytes per ROI rectangle, then the
+bitplane-coded coefficients (:mod:`umci.codecs.bitplane`) of a CDF 9/7 transform
+(:mod:`umci.codecs.wavelet`) of the grey image, or of Y then Cb, Cr in 4:2:0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from umci.codecs import bitplane, wavelet
+from umci.errors import DecodeError, EncodeError
+from umci.stack.bits import Field, Layout, flag, reserved
+
+VERSION = 1
+MAX_SIDE = 4096
+MAX_LEVELS = 12
+MAX_ROIS = 7
+MAX_SHIFT = 15
+#: Magnitudes are coded with two fractional bits (quarter-unit precision).
+FRACTION_BITS = 2
+
+HEADER = Layout(
+    "debt",
+    [
+        Field("version", 2, lo=VERSION, hi=VERSION),
+        flag("colour"),
+        Field("transform", 1, hi=0),
+        Field("levels", 4, hi=MAX_LEVELS),
+        Field("width_m1", 12),
+        Field("height_m1", 12),
+        Field("top", 6),
+        Field("roi_shift", 4),
+        Field("roi_count", 3),
+        reserved(3),
+    ],
+)
+ROI_RECT = Layout(
+    "debt_roi", [Field("x0", 12), Field("y0", 12), Field("x1_m1", 12), Field("y1_m1", 12)]
+)
+
+Rect = tuple[int, int, int, int]
+
+
+@dataclass(frozen=True)
+class StreamInfo:
+    """What a DEBT header says."""
+
+    width: int
+    height: int
+    colour: bool
+    levels: int
+    top: int
+    roi: tuple[Rect, ...]
+    roi_shift: int
+
+    @property
+    def header_size(self) -> int:
+        return HEADER.size + ROI_RECT.size * len(self.roi)
+
+
+def default_levels(height: int, width: int) -> int:
+    """Decomposition levels for a size: until the LL band is about 4-8 pixels a side.
+
+    Five or six levels at 320x240; four would cost about 2 dB at 500 bytes.
+    """
+    side = min(height, width)
+    if side < 8:
+        return 0 if side < 2 else 1
+    return max(1, min(MAX_LEVELS, math.ceil(math.log2(side / 4))))
+
+
+def _components(image: np.ndarray, mono: bool) -> tuple[list[np.ndarray], bool]:
+    """The planes to code (level-shifted floats) and whether they are colour."""
+    if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1):
+        return [image.reshape(image.shape[:2]).astype(np.float64) - 128.0], False
+    if mono:
+        return [cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).astype(np.float64) - 128.0], False
+    ycrcb = cv2.cvtColor(image, cv2.COLOR_BGR2YCrCb)
+    h, w = image.shape[:2]
+    size = ((w + 1) // 2, (h + 1) // 2)
+    cr = cv2.resize(ycrcb[:, :, 1], size, interpolation=cv2.INTER_AREA)
+    cb = cv2.resize(ycrcb[:, :, 2], size, interpolation=cv2.INTER_AREA)
+    return [c.astype(np.float64) - 128.0 for c in (ycrcb[:, :, 0], cb, cr)], True
+
+
+def _check_image(image: np.ndarray) -> None:
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
+        raise EncodeError("the image must be a uint8 numpy array", field="image")
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (1, 3)):
+        raise EncodeError(
+            f"shape {image.shape} is neither grey (H, W) nor BGR (H, W, 3)", field="image"
+        )
+    h, w = image.shape[:2]
+    if not (1 <= h <= MAX_SIDE and 1 <= w <= MAX_SIDE):
+        raise EncodeError(f"{w}x{h} is not within 1..{MAX_SIDE} a side", field="image")
+
+
+def _check_roi(roi: Sequence[Rect] | None, width: int, height: int) -> tuple[Rect, ...]:
+    rects = tuple(tuple(int(v) for v in r) for r in roi or ())
+    if len(rects) > MAX_ROIS:
+        raise EncodeError(f"{len(rects)} rectangles, at most {MAX_ROIS}", field="roi")
+    for r in rects:
+        if len(r) != 4:
+            raise EncodeError(f"{r} is not (x0, y0, x1, y1)", field="roi")
+        x0, y0, x1, y1 = r
+        if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
+            raise EncodeError(
+                f"{r} is not a rectangle inside the {width}x{height} image "
+                "(x0 < x1 <= width, y0 < y1 <= height; x1, y1 exclusive)",
+                field="roi",
+            )
+    return rects  # type: ignore[return-value]
+
+
+def _band_table(shapes: list[tuple[int, int]], levels: list[int]) -> tuple[np.ndarray, list]:
+    """The coder's subband table for components of ``shapes``; also each band's region."""
+    rows, regions = [], []
+    offset = 0
+    for comp, ((h, w), lv) in enumerate(zip(shapes, levels, strict=True)):
+        first = len(rows)
+        comp_regions = wavelet.subband_shapes(h, w, lv)
+        for k, (y, x, bh, bw) in enumerate(comp_regions):
+            orient = bitplane.ORIENT_LL if k == 0 else 1 + (k - 1) % 3
+            if k == 0:
+                parent, same = -1, 0
+            elif k <= 3:
+                parent, same = first, 1
+            else:
+                parent, same = first + k - 3, 0
+            rows.append([offset, bh, bw, orient, min(comp, 1), parent, same, 0])
+            regions.append((comp, y, x, bh, bw))
+            offset += bh * bw
+    return np.array(rows, np.int64).reshape(-1, bitplane.BAND_COLUMNS), regions
+
+
+def _component_levels(levels: int, colour: bool) -> list[int]:
+    return [levels, max(levels - 1, 0), max(levels - 1, 0)] if colour else [levels]
+
+
+def _component_shapes(width: int, height: int, colour: bool) -> list[tuple[int, int]]:
+    if not colour:
+        return [(height, width)]
+    half = ((height + 1) // 2, (width + 1) // 2)
+    return [(height, width), half, half]
+
+
+def _interval(lo: int, hi: int, n: int) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Where a sample interval [lo, hi) of a length-n signal lands after one 9/7 step.
+
+    Widened by two coefficients a side: the synthesis filters reach that far, so the
+    coefficients just outside the naive map still shape the region's pixels.
+    """
+    a, b = max(lo // 2 - 2, 0), -(-hi // 2) + 2
+    return (a, min(b, (n + 1) // 2)), (a, min(b, n // 2))
+
+
+def roi_masks(rects: Sequence[Rect], height: int, width: int, levels: int) -> list[np.ndarray]:
+    """Per subband of one component (order of ``subband_shapes``), the coefficients in the ROI."""
+    regions = wavelet.subband_shapes(height, width, levels)
+    masks = [np.zeros((bh, bw), bool) for _, _, bh, bw in regions]
+    steps = (len(regions) - 1) // 3
+    for x0, y0, x1, y1 in rects:
+        xs, ys, h, w = (x0, x1), (y0, y1), height, width
+        for step in range(steps):
+            (xl, xh), (yl, yh) = _interval(*xs, w), _interval(*ys, h)
+            base = len(regions) - 3 * (step + 1)
+            masks[base][yl[0] : yl[1], xh[0] : xh[1]] = True  # HL: low in y, high in x
+            masks[base + 1][yh[0] : yh[1], xl[0] : xl[1]] = True  # LH
+            masks[base + 2][yh[0] : yh[1], xh[0] : xh[1]] = True  # HH
+            xs, ys, h, w = xl, yl, (h + 1) // 2, (w + 1) // 2
+        masks[0][ys[0] : ys[1], xs[0] : xs[1]] = True
+    return masks
+
+
+def _component_rects(rects: Sequence[Rect], comp: int) -> list[Rect]:
+    """ROI rectangles in a component's own pixels (chroma is half size)."""
+    if comp == 0:
+        return list(rects)
+    return [(x0 // 2, y0 // 2, -(-x1 // 2), -(-y1 // 2)) for x0, y0, x1, y1 in rects]
+
+
+def encode(
+    image: np.ndarray,
+    max_bytes: int,
+    *,
+    roi: Sequence[Rect] | None = None,
+    roi_shift: int = 0,
+    mono: bool = True,
+    levels: int | None = None,
+) -> bytes:
+    """Encode ``image`` (uint8 grey, or BGR) into at most ``max_bytes``; any prefix decodes.
+
+    ``roi``: rectangles ``(x0, y0, x1, y1)`` in pixels (x1, y1 exclusive) coded with
+    priority ``roi_shift`` (0-15: each step doubles their weight). ``mono`` codes a
+    colour image as grey; otherwise colour is YCbCr 4:2:0, luma first.
+    """
+    _check_image(image)
+    height, width = image.shape[:2]
+    rects = _check_roi(roi, width, height)
+    if not 0 <= roi_shift <= MAX_SHIFT:
+        raise EncodeError(f"{roi_shift} is not in 0..{MAX_SHIFT}", field="roi_shift")
+    planes, colour = _components(image, mono)
+    lv = default_levels(height, width) if levels is None else levels
+    if not 0 <= lv <= MAX_LEVELS:
+        raise EncodeError(f"{lv} is not in 0..{MAX_LEVELS}", field="levels")
+    header_size = HEADER.size + ROI_RECT.size * len(rects)
+    if max_bytes < header_size:
+        raise EncodeError(
+            f"{max_bytes} bytes cannot hold even the {header_size}-byte header", field="max_bytes"
+        )
+    comp_levels = _component_levels(lv, colour)
+    bands, regions = _band_table([p.shape for p in planes], comp_levels)
+    coeffs = [wavelet.forward(p, n) for p, n in zip(planes, comp_levels, strict=True)]
+    shift = roi_shift if rects else 0
+    masks = [
+        roi_masks(_component_rects(rects, c), *p.shape, n) if shift else None
+        for c, (p, n) in enumerate(zip(planes, comp_levels, strict=True))
+    ]
+    mag, sign = _quantise(coeffs, regions, masks, shift)
+    top = int(mag.max()).bit_length() - 1 if mag.size else -1
+    info = StreamInfo(width, height, colour, lv, top, rects, shift)
+    return _header(info) + _code(bands, info, mag, sign, max_bytes - header_size)
+
+
+def _quantise(
+    coeffs: list[np.ndarray], regions: list, masks: list, shift: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Flat integer magnitudes (ROI scaled up) and signs, band after band."""
+    mags, signs = [], []
+    band_of_comp: dict[int, int] = {}
+    for comp, y, x, bh, bw in regions:
+        k = band_of_comp.get(comp, 0)
+        band_of_comp[comp] = k + 1
+        c = coeffs[comp][y : y + bh, x : x + bw]
+        m = np.floor(np.abs(c) * (1 << FRACTION_BITS) + 0.5).astype(np.int64)
+        if shift and masks[comp] is not None:
+            m[masks[comp][k]] <<= shift
+        mags.append(m.ravel())
+        signs.append(np.where(c < 0, -1, 1).astype(np.int8).ravel())
+    return np.concatenate(mags), np.concatenate(signs)
+
+
+def _header(info: StreamInfo) -> bytes:
+    head = HEADER.pack(
+        {
+            "version": VERSION,
+            "colour": info.colour,
+            "transform": 0,
+            "levels": info.levels,
+            "width_m1": info.width - 1,
+            "height_m1": info.height - 1,
+            "top": info.top + 1,
+            "roi_shift": info.roi_shift,
+            "roi_count": len(info.roi),
+        }
+    )
+    for x0, y0, x1, y1 in info.roi:
+        head += ROI_RECT.pack({"x0": x0, "y0": y0, "x1_m1": x1 - 1, "y1_m1": y1 - 1})
+    return head
+
+
+class _Coder:
+    """The coder's arrays for one stream."""
+
+    def __init__(self, bands: np.ndarray, count: int):
+        self.tree = np.zeros((bands.shape[0], bitplane.MAX_TREE + 1, 3), np.int64)
+        self.nodes = bitplane.tree_shapes(bands, self.tree)
+        self.sig = np.zeros(count, np.int8)
+        self.sig_plane = np.zeros(count, np.int8)
+        self.low_plane = np.zeros(count, np.int8)
+        self.known = np.zeros(count, np.int64)
+        self.nodesig = np.zeros(self.nodes, np.int8)
+        self.ctx = bitplane.new_contexts()
+
+
+def _code(
+    bands: np.ndarray, info: StreamInfo, mag: np.ndarray, sign: np.ndarray, budget: int
+) -> bytes:
+    if info.top < 0 or budget <= 0:
+        return b""
+    coder = _Coder(bands, mag.size)
+    nodemax = np.zeros(coder.nodes, np.int64)
+    bitplane.node_maxima(bands, coder.tree, mag, nodemax)
+    buf = np.zeros(budget + 8, np.uint8)
+    st = bitplane.new_state(budget)
+    stopped = bitplane.run(
+        False, bands, coder.tree, info.top, mag, sign, nodemax, buf, st, coder.ctx,
+        coder.sig, coder.sig_plane, coder.low_plane, coder.known, coder.nodesig,
+    )  # fmt: skip
+    if stopped < 0:
+        bitplane.flush(st, buf)
+    return bytes(buf[: min(int(st[bitplane.S_POS]), budget)])
+
+
+def read_header(data: bytes) -> StreamInfo:
+    """Parse and check a stream's header; DecodeError names what is wrong."""
+    data = bytes(data)
+    v = HEADER.unpack(data, 0)
+    width, height = v["width_m1"] + 1, v["height_m1"] + 1
+    rects = []
+    for k in range(v["roi_count"]):
+        offset = HEADER.size + k * ROI_RECT.size
+        r = ROI_RECT.unpack(data, offset)
+        rect = (r["x0"], r["y0"], r["x1_m1"] + 1, r["y1_m1"] + 1)
+        if not (rect[0] < rect[2] <= width and rect[1] < rect[3] <= height):
+            raise DecodeError(f"ROI {rect} is outside {width}x{height}", field="roi", offset=offset)
+        rects.append(rect)
+    return StreamInfo(
+        width, height, bool(v["colour"]), v["levels"], v["top"] - 1, tuple(rects), v["roi_shift"]
+    )
+
+
+def decode(data: bytes) -> np.ndarray:
+    """Decode a DEBT stream or any prefix of it: uint8 grey (H, W) or BGR (H, W, 3)."""
+    data = bytes(data)
+    info = read_header(data)
+    shapes = _component_shapes(info.width, info.height, info.colour)
+    comp_levels = _component_levels(info.levels, info.colour)
+    bands, regions = _band_table(shapes, comp_levels)
+    count = sum(h * w for h, w in shapes)
+    coder = _Coder(bands, count)
+    sign = np.ones(count, np.int8)
+    if info.top >= 0:
+        payload = np.frombuffer(data, np.uint8, offset=info.header_size).copy()
+        st = bitplane.new_state(payload.size)
+        bitplane.start_decoder(st, payload)
+        dummy = np.zeros(1, np.int64)
+        bitplane.run(
+            True, bands, coder.tree, info.top, dummy, sign, dummy, payload, st, coder.ctx,
+            coder.sig, coder.sig_plane, coder.low_plane, coder.known, coder.nodesig,
+        )  # fmt: skip
+    values = bitplane.reconstruct(coder.sig, sign, coder.sig_plane, coder.low_plane, coder.known)
+    values /= 1 << FRACTION_BITS
+    planes = _dequantise(values, regions, shapes, comp_levels, info)
+    return _to_image(planes, info)
+
+
+def _dequantise(
+    values: np.ndarray, regions: list, shapes: list, comp_levels: list[int], info: StreamInfo
+) -> list[np.ndarray]:
+    coeffs = [np.zeros(s) for s in shapes]
+    masks = [
+        roi_masks(_component_rects(info.roi, c), *s, n) if info.roi_shift else None
+        for c, (s, n) in enumerate(zip(shapes, comp_levels, strict=True))
+    ]
+    pos = 0
+    band_of_comp: dict[int, int] = {}
+    for comp, y, x, bh, bw in regions:
+        k = band_of_comp.get(comp, 0)
+        band_of_comp[comp] = k + 1
+        block = values[pos : pos + bh * bw].reshape(bh, bw)
+        pos += bh * bw
+        mask = masks[comp]
+        if mask is not None:
+            block = np.where(mask[k], block / (1 << info.roi_shift), block)
+        coeffs[comp][y : y + bh, x : x + bw] = block
+    return [wavelet.inverse(c, n) + 128.0 for c, n in zip(coeffs, comp_levels, strict=True)]
+
+
+def _to_image(planes: list[np.ndarray], info: StreamInfo) -> np.ndarray:
+    pixels = [np.clip(np.rint(p), 0, 255).astype(np.uint8) for p in planes]
+    if not info.colour:
+        return pixels[0]
+    size = (info.width, info.height)
+    cb = cv2.resize(pixels[1], size, interpolation=cv2.INTER_LINEAR)
+    cr = cv2.resize(pixels[2], size, interpolation=cv2.INTER_LINEAR)
+    return cv2.cvtColor(np.dstack([pixels[0], cr, cb]), cv2.COLOR_YCrCb2BGR)

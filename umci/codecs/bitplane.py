@@ -34,8 +34,11 @@ import numpy as np
 from numba import njit
 
 # Columns of the per-subband table ``bands``.
-B_OFF, B_H, B_W, B_ORIENT, B_CCLASS, B_PARENT, B_SAMERES, B_LEVELS = range(8)
-BAND_COLUMNS = 8
+B_OFF, B_H, B_W, B_ORIENT, B_CCLASS, B_PARENT, B_SAMERES, B_LEVELS, B_RES = range(9)
+BAND_COLUMNS = 9
+#: Resolution classes of the significance contexts: coarse bands, the second finest
+#: level, the finest level (their statistics differ most).
+N_RES = 3
 #: Quadtree levels above the coefficients, at most (a 4096-wide subband needs 12).
 MAX_TREE = 13
 ORIENT_LL, ORIENT_HL, ORIENT_LH, ORIENT_HH = range(4)
@@ -52,7 +55,7 @@ PROB_MARGIN = 32
 COUNT_LIMIT = 600
 
 # Context layout.
-N_SIG = 2 * 3 * 2 * 9
+N_SIG = 2 * N_RES * 3 * 2 * 9
 N_SIGN = 2 * 5
 N_REF = 2 * 3
 N_NODE = 2 * 8 * 3 * 2
@@ -61,6 +64,10 @@ CTX_SIGN = CTX_SIG + N_SIG
 CTX_REF = CTX_SIGN + N_SIGN
 CTX_NODE = CTX_REF + N_REF
 N_CONTEXTS = CTX_NODE + N_NODE
+
+#: Propagation codes coefficients whose significance context is at least this one
+#: first: they are the likeliest to turn significant, so their bits buy the most.
+STRONG_CONTEXT = 5
 
 #: Reconstruction inside the last known interval: newly significant magnitudes lie
 #: low in their interval (wavelet coefficients are roughly Laplacian), refined ones
@@ -278,6 +285,61 @@ def _node_sig(
     return nodesig[tree[b, k, 0] + i * tree[b, k, 2] + j]
 
 
+@njit(cache=True, inline="always")
+def _neighbours(sig: np.ndarray, idx: int, i: int, j: int, h: int, w: int) -> tuple[int, int, int]:
+    """Significant neighbours of a coefficient: horizontal, vertical, diagonal."""
+    hc, vc, dc = 0, 0, 0
+    if j > 0:
+        hc += sig[idx - 1]
+    if j + 1 < w:
+        hc += sig[idx + 1]
+    if i > 0:
+        vc += sig[idx - w]
+        if j > 0:
+            dc += sig[idx - w - 1]
+        if j + 1 < w:
+            dc += sig[idx - w + 1]
+    if i + 1 < h:
+        vc += sig[idx + w]
+        if j > 0:
+            dc += sig[idx + w - 1]
+        if j + 1 < w:
+            dc += sig[idx + w + 1]
+    return hc, vc, dc
+
+
+@njit(cache=True)
+def _code_coefficient(
+    decoding: bool, st: np.ndarray, buf: np.ndarray, ctx: np.ndarray,
+    bands: np.ndarray, tree: np.ndarray, b: int, i: int, j: int, n: int,
+    mag: np.ndarray, sign: np.ndarray, sig: np.ndarray, sig_plane: np.ndarray,
+    low_plane: np.ndarray, known: np.ndarray, nodesig: np.ndarray, band_sig: np.ndarray,
+    hc: int, vc: int, dc: int,
+) -> int:  # fmt: skip
+    """Significance (and sign) of one insignificant coefficient at plane n; -1: stop."""
+    off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
+    orient, cc, parent = bands[b, B_ORIENT], bands[b, B_CCLASS], bands[b, B_PARENT]
+    idx = off + i * w + j
+    oclass = 2 if orient == ORIENT_HH else (1 if orient == ORIENT_HL else 0)
+    pi, pj = (i, j) if bands[b, B_SAMERES] else (i >> 1, j >> 1)
+    ps = _pixel_sig(sig, bands, parent, pi, pj)
+    c = CTX_SIG + (((cc * N_RES + bands[b, B_RES]) * 3 + oclass) * 2 + ps) * 9
+    c += _sig_context(hc, vc, dc, orient)
+    bit = _code(decoding, st, buf, ctx, c, 0 if decoding else (mag[idx] >> n) & 1)
+    if bit <= 0:
+        return bit
+    if _code_sign(decoding, st, buf, ctx, sig, sign, idx, i, j, h, w, cc) < 0:
+        return -1
+    band_sig[b] += 1
+    sig[idx] = 1
+    sig_plane[idx] = n
+    low_plane[idx] = n
+    known[idx] = np.int64(1) << n
+    for k in range(1, bands[b, B_LEVELS] + 1):
+        nodesig[tree[b, k, 0] + (i >> k) * tree[b, k, 2] + (j >> k)] = 1
+    return 1
+
+
 @njit(cache=True)
 def run(
     decoding: bool,
@@ -312,80 +374,50 @@ def run(
     band_sig = np.zeros(nb, np.int64)
     stack = np.empty((4 * MAX_TREE + 8, 3), np.int64)
     for n in range(top_plane, -1, -1):
-        # 1. Propagation.
-        for b in range(nb):
-            off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
-            orient, cc, parent = bands[b, B_ORIENT], bands[b, B_CCLASS], bands[b, B_PARENT]
-            same = bands[b, B_SAMERES]
-            oclass = 2 if orient == ORIENT_HH else (1 if orient == ORIENT_HL else 0)
-            if band_sig[b] == 0:
-                continue
-            for i in range(h):
-                for j in range(w):
-                    idx = off + i * w + j
-                    if sig[idx]:
-                        continue
-                    hc, vc, dc = 0, 0, 0
-                    if j > 0:
-                        hc += sig[idx - 1]
-                    if j + 1 < w:
-                        hc += sig[idx + 1]
-                    if i > 0:
-                        vc += sig[idx - w]
-                        if j > 0:
-                            dc += sig[idx - w - 1]
-                        if j + 1 < w:
-                            dc += sig[idx - w + 1]
-                    if i + 1 < h:
-                        vc += sig[idx + w]
-                        if j > 0:
-                            dc += sig[idx + w - 1]
-                        if j + 1 < w:
-                            dc += sig[idx + w + 1]
-                    if hc + vc + dc == 0:
-                        continue
-                    coded_at[idx] = n
-                    pi, pj = (i, j) if same else (i >> 1, j >> 1)
-                    ps = _pixel_sig(sig, bands, parent, pi, pj)
-                    c = (
-                        CTX_SIG
-                        + ((cc * 3 + oclass) * 2 + ps) * 9
-                        + _sig_context(hc, vc, dc, orient)
-                    )
-                    bit = _code(decoding, st, buf, ctx, c, 0 if decoding else (mag[idx] >> n) & 1)
-                    if bit < 0:
-                        return n
-                    if bit:
-                        if _code_sign(decoding, st, buf, ctx, sig, sign, idx, i, j, h, w, cc) < 0:
+        # 1. Propagation: first the coefficients with strong neighbourhoods, then the rest.
+        for strong in (True, False):
+            for b in range(nb):
+                if band_sig[b] == 0:
+                    continue
+                off, h, w, orient = (
+                    bands[b, B_OFF],
+                    bands[b, B_H],
+                    bands[b, B_W],
+                    bands[b, B_ORIENT],
+                )
+                for i in range(h):
+                    for j in range(w):
+                        idx = off + i * w + j
+                        if sig[idx] or coded_at[idx] == n:
+                            continue
+                        hc, vc, dc = _neighbours(sig, idx, i, j, h, w)
+                        if hc + vc + dc == 0:
+                            continue
+                        if strong and _sig_context(hc, vc, dc, orient) < STRONG_CONTEXT:
+                            continue
+                        coded_at[idx] = n
+                        if _code_coefficient(
+                            decoding, st, buf, ctx, bands, tree, b, i, j, n, mag, sign, sig,
+                            sig_plane, low_plane, known, nodesig, band_sig, hc, vc, dc,
+                        ) < 0:  # fmt: skip
                             return n
-                        _became_significant(
-                            bands, tree, sig, sig_plane, low_plane, known, nodesig, band_sig,
-                            b, i, j, idx, n,
-                        )  # fmt: skip
         # 2. Refinement.
         for b in range(nb):
-            off, h, w, cc = bands[b, B_OFF], bands[b, B_H], bands[b, B_W], bands[b, B_CCLASS]
             if band_sig[b] == 0:
                 continue
+            off, h, w, cc = bands[b, B_OFF], bands[b, B_H], bands[b, B_W], bands[b, B_CCLASS]
             for i in range(h):
                 for j in range(w):
                     idx = off + i * w + j
                     if not sig[idx] or sig_plane[idx] <= n:
                         continue
                     if sig_plane[idx] == n + 1:
-                        near = 0
-                        for di in range(-1, 2):
-                            for dj in range(-1, 2):
-                                ii, jj = i + di, j + dj
-                                if (di or dj) and 0 <= ii < h and 0 <= jj < w:
-                                    near += sig[off + ii * w + jj]
-                        r = 1 if near else 0
+                        hc, vc, dc = _neighbours(sig, idx, i, j, h, w)
+                        r = 1 if hc + vc + dc > 0 else 0
                     else:
                         r = 2
-                    bit = _code(
-                        decoding, st, buf, ctx, CTX_REF + cc * 3 + r,
-                        0 if decoding else (mag[idx] >> n) & 1,
-                    )  # fmt: skip
+                    c = CTX_REF + cc * 3 + r
+                    bit = _code(decoding, st, buf, ctx, c, 0 if decoding else (mag[idx] >> n) & 1)
                     if bit < 0:
                         return n
                     known[idx] |= np.int64(bit) << n
@@ -393,10 +425,7 @@ def run(
         # 3. Cleanup through each subband's quadtree.
         for b in range(nb):
             off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
-            orient, cc, parent = bands[b, B_ORIENT], bands[b, B_CCLASS], bands[b, B_PARENT]
-            same = bands[b, B_SAMERES]
-            oclass = 2 if orient == ORIENT_HH else (1 if orient == ORIENT_HL else 0)
-            depth = 0
+            cc, parent, same = bands[b, B_CCLASS], bands[b, B_PARENT], bands[b, B_SAMERES]
             stack[0, 0], stack[0, 1], stack[0, 2] = bands[b, B_LEVELS], 0, 0
             depth = 1
             while depth > 0:
@@ -406,40 +435,12 @@ def run(
                     idx = off + i * w + j
                     if sig[idx] or coded_at[idx] == n:
                         continue
-                    hc, vc, dc = 0, 0, 0
-                    if j > 0:
-                        hc += sig[idx - 1]
-                    if j + 1 < w:
-                        hc += sig[idx + 1]
-                    if i > 0:
-                        vc += sig[idx - w]
-                        if j > 0:
-                            dc += sig[idx - w - 1]
-                        if j + 1 < w:
-                            dc += sig[idx - w + 1]
-                    if i + 1 < h:
-                        vc += sig[idx + w]
-                        if j > 0:
-                            dc += sig[idx + w - 1]
-                        if j + 1 < w:
-                            dc += sig[idx + w + 1]
-                    pi, pj = (i, j) if same else (i >> 1, j >> 1)
-                    ps = _pixel_sig(sig, bands, parent, pi, pj)
-                    c = (
-                        CTX_SIG
-                        + ((cc * 3 + oclass) * 2 + ps) * 9
-                        + _sig_context(hc, vc, dc, orient)
-                    )
-                    bit = _code(decoding, st, buf, ctx, c, 0 if decoding else (mag[idx] >> n) & 1)
-                    if bit < 0:
+                    hc, vc, dc = _neighbours(sig, idx, i, j, h, w)
+                    if _code_coefficient(
+                        decoding, st, buf, ctx, bands, tree, b, i, j, n, mag, sign, sig,
+                        sig_plane, low_plane, known, nodesig, band_sig, hc, vc, dc,
+                    ) < 0:  # fmt: skip
                         return n
-                    if bit:
-                        if _code_sign(decoding, st, buf, ctx, sig, sign, idx, i, j, h, w, cc) < 0:
-                            return n
-                        _became_significant(
-                            bands, tree, sig, sig_plane, low_plane, known, nodesig, band_sig,
-                            b, i, j, idx, n,
-                        )  # fmt: skip
                     continue
                 kh, kw = tree[b, k, 1], tree[b, k, 2]
                 node = tree[b, k, 0] + i * kw + j
@@ -453,14 +454,8 @@ def run(
                     pk = k if same else k - 1
                     ps = _node_sig(sig, nodesig, bands, tree, parent, pk, i, j)
                     c = CTX_NODE + ((cc * 8 + min(k, 7)) * 3 + min(near, 2)) * 2 + ps
-                    bit = _code(
-                        decoding,
-                        st,
-                        buf,
-                        ctx,
-                        c,
-                        0 if decoding else (1 if nodemax[node] >> n else 0),
-                    )
+                    truth = 0 if decoding else (1 if nodemax[node] >> n else 0)
+                    bit = _code(decoding, st, buf, ctx, c, truth)
                     if bit < 0:
                         return n
                     if not bit:
@@ -505,21 +500,6 @@ def _code_sign(
     if decoding:
         sign[idx] = -1 if bit ^ flip else 1
     return bit
-
-
-@njit(cache=True, inline="always")
-def _became_significant(
-    bands: np.ndarray, tree: np.ndarray, sig: np.ndarray, sig_plane: np.ndarray,
-    low_plane: np.ndarray, known: np.ndarray, nodesig: np.ndarray, band_sig: np.ndarray,
-    b: int, i: int, j: int, idx: int, n: int,
-) -> None:  # fmt: skip
-    band_sig[b] += 1
-    sig[idx] = 1
-    sig_plane[idx] = n
-    low_plane[idx] = n
-    known[idx] = np.int64(1) << n
-    for k in range(1, bands[b, B_LEVELS] + 1):
-        nodesig[tree[b, k, 0] + (i >> k) * tree[b, k, 2] + (j >> k)] = 1
 
 
 @njit(cache=True)

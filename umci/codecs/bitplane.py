@@ -38,7 +38,7 @@ B_OFF, B_H, B_W, B_ORIENT, B_CCLASS, B_PARENT, B_SAMERES, B_LEVELS, B_RES = rang
 BAND_COLUMNS = 9
 #: Resolution classes of the significance contexts: coarse bands, the second finest
 #: level, the finest level (their statistics differ most).
-N_RES = 3
+N_RES = 1
 #: Quadtree levels above the coefficients, at most (a 4096-wide subband needs 12).
 MAX_TREE = 13
 ORIENT_LL, ORIENT_HL, ORIENT_LH, ORIENT_HH = range(4)
@@ -55,7 +55,7 @@ PROB_MARGIN = 32
 COUNT_LIMIT = 600
 
 # Context layout.
-N_SIG = 2 * N_RES * 3 * 2 * 9
+N_SIG = 2 * N_RES * 9
 N_SIGN = 2 * 5
 N_REF = 2 * 3
 N_NODE = 2 * 8 * 3 * 2
@@ -86,9 +86,22 @@ def new_state(limit: int) -> np.ndarray:
     return st
 
 
-def new_contexts() -> np.ndarray:
-    """Counts (in half-units) of zeros and ones per context: the KT estimator's 1/2, 1/2."""
-    return np.ones((N_CONTEXTS, 2), np.int64)
+def new_contexts(prior: np.ndarray | None = None, weight: int = 0) -> np.ndarray:
+    """Per context: counts (in half-units) of zeros and ones, then a tally of both.
+
+    The counts start from ``prior`` (probability of a zero, 16-bit, per context) worth
+    ``weight`` observations, or from the KT estimator's 1/2, 1/2. A few hundred
+    contexts learning from scratch cost a noticeable share of a 500-byte image, so
+    DEBT starts them from probabilities measured on other pictures. The tally counts
+    what was coded, undisturbed by the halving, for training such priors.
+    """
+    ctx = np.zeros((N_CONTEXTS, 4), np.int64)
+    ctx[:, :2] = 1
+    if prior is not None and weight:
+        zeros = (prior.astype(np.int64) * (2 * weight)) >> PROB_BITS
+        ctx[:, 0] = np.maximum(zeros, 1)
+        ctx[:, 1] = np.maximum(2 * weight - zeros, 1)
+    return ctx
 
 
 @njit(cache=True, inline="always")
@@ -99,6 +112,7 @@ def _prob0(ctx: np.ndarray, c: int) -> int:
 
 @njit(cache=True, inline="always")
 def _adapt(ctx: np.ndarray, c: int, bit: int) -> None:
+    ctx[c, 2 + bit] += 1
     ctx[c, bit] += 2
     if ctx[c, 0] + ctx[c, 1] > COUNT_LIMIT:
         ctx[c, 0] = (ctx[c, 0] + 1) >> 1
@@ -318,13 +332,9 @@ def _code_coefficient(
 ) -> int:  # fmt: skip
     """Significance (and sign) of one insignificant coefficient at plane n; -1: stop."""
     off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
-    orient, cc, parent = bands[b, B_ORIENT], bands[b, B_CCLASS], bands[b, B_PARENT]
+    orient, cc = bands[b, B_ORIENT], bands[b, B_CCLASS]
     idx = off + i * w + j
-    oclass = 2 if orient == ORIENT_HH else (1 if orient == ORIENT_HL else 0)
-    pi, pj = (i, j) if bands[b, B_SAMERES] else (i >> 1, j >> 1)
-    ps = _pixel_sig(sig, bands, parent, pi, pj)
-    c = CTX_SIG + (((cc * N_RES + bands[b, B_RES]) * 3 + oclass) * 2 + ps) * 9
-    c += _sig_context(hc, vc, dc, orient)
+    c = CTX_SIG + (cc * N_RES + bands[b, B_RES]) * 9 + _sig_context(hc, vc, dc, orient)
     bit = _code(decoding, st, buf, ctx, c, 0 if decoding else (mag[idx] >> n) & 1)
     if bit <= 0:
         return bit
@@ -453,7 +463,7 @@ def run(
                                 near += nodesig[tree[b, k, 0] + ii * kw + jj]
                     pk = k if same else k - 1
                     ps = _node_sig(sig, nodesig, bands, tree, parent, pk, i, j)
-                    c = CTX_NODE + ((cc * 8 + min(k, 7)) * 3 + min(near, 2)) * 2 + ps
+                    c = CTX_NODE + ((cc * 8 + min(k, 3)) * 3 + min(near, 2)) * 2 + ps
                     truth = 0 if decoding else (1 if nodemax[node] >> n else 0)
                     bit = _code(decoding, st, buf, ctx, c, truth)
                     if bit < 0:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from umci.codecs import bitplane, wavelet
+from umci.codecs import bitplane, priors, wavelet
 from umci.errors import DecodeError, EncodeError
 from umci.stack.bits import Field, Layout, flag, reserved
 
@@ -146,7 +146,7 @@ def _band_table(shapes: list[tuple[int, int]], levels: list[int]) -> tuple[np.nd
             else:
                 parent, same = first + k - 3, 0
             step = (len(comp_regions) - k + 2) // 3  # decomposition level, 1 = finest
-            res = 0 if k == 0 or step > 2 else bitplane.N_RES - step
+            res = 0 if k == 0 or step >= bitplane.N_RES else bitplane.N_RES - step
             rows.append([offset, bh, bw, orient, min(comp, 1), parent, same, 0, res])
             regions.append((comp, y, x, bh, bw))
             offset += bh * bw
@@ -214,6 +214,29 @@ def encode(
     priority ``roi_shift`` (0-15: each step doubles their weight). ``mono`` codes a
     colour image as grey; otherwise colour is YCbCr 4:2:0, luma first.
     """
+    ctx = bitplane.new_contexts(priors.prior_p0(), priors.WEIGHT)
+    return _encode(image, max_bytes, roi, roi_shift, mono, levels, ctx)
+
+
+def context_tallies(image: np.ndarray, max_bytes: int, *, mono: bool = True) -> np.ndarray:
+    """How many zeros and ones each context coded for ``image``, starting untrained.
+
+    What :mod:`umci.codecs.priors` is trained from (``bench/train_priors.py``).
+    """
+    ctx = bitplane.new_contexts()
+    _encode(image, max_bytes, None, 0, mono, None, ctx)
+    return ctx[:, 2:].copy()
+
+
+def _encode(
+    image: np.ndarray,
+    max_bytes: int,
+    roi: Sequence[Rect] | None,
+    roi_shift: int,
+    mono: bool,
+    levels: int | None,
+    ctx: np.ndarray,
+) -> bytes:
     _check_image(image)
     height, width = image.shape[:2]
     rects = _check_roi(roi, width, height)
@@ -239,7 +262,7 @@ def encode(
     mag, sign = _quantise(coeffs, regions, masks, shift)
     top = int(mag.max()).bit_length() - 1 if mag.size else -1
     info = StreamInfo(width, height, colour, lv, top, rects, shift)
-    return _header(info) + _code(bands, info, mag, sign, max_bytes - header_size)
+    return _header(info) + _code(bands, info, mag, sign, max_bytes - header_size, ctx)
 
 
 def _quantise(
@@ -282,7 +305,7 @@ def _header(info: StreamInfo) -> bytes:
 class _Coder:
     """The coder's arrays for one stream."""
 
-    def __init__(self, bands: np.ndarray, count: int):
+    def __init__(self, bands: np.ndarray, count: int, ctx: np.ndarray):
         self.tree = np.zeros((bands.shape[0], bitplane.MAX_TREE + 1, 3), np.int64)
         self.nodes = bitplane.tree_shapes(bands, self.tree)
         self.sig = np.zeros(count, np.int8)
@@ -290,15 +313,20 @@ class _Coder:
         self.low_plane = np.zeros(count, np.int8)
         self.known = np.zeros(count, np.int64)
         self.nodesig = np.zeros(self.nodes, np.int8)
-        self.ctx = bitplane.new_contexts()
+        self.ctx = ctx
 
 
 def _code(
-    bands: np.ndarray, info: StreamInfo, mag: np.ndarray, sign: np.ndarray, budget: int
+    bands: np.ndarray,
+    info: StreamInfo,
+    mag: np.ndarray,
+    sign: np.ndarray,
+    budget: int,
+    ctx: np.ndarray,
 ) -> bytes:
     if info.top < 0 or budget <= 0:
         return b""
-    coder = _Coder(bands, mag.size)
+    coder = _Coder(bands, mag.size, ctx)
     nodemax = np.zeros(coder.nodes, np.int64)
     bitplane.node_maxima(bands, coder.tree, mag, nodemax)
     buf = np.zeros(budget + 8, np.uint8)
@@ -338,7 +366,7 @@ def decode(data: bytes) -> np.ndarray:
     comp_levels = _component_levels(info.levels, info.colour)
     bands, regions = _band_table(shapes, comp_levels)
     count = sum(h * w for h, w in shapes)
-    coder = _Coder(bands, count)
+    coder = _Coder(bands, count, bitplane.new_contexts(priors.prior_p0(), priors.WEIGHT))
     sign = np.ones(count, np.int8)
     if info.top >= 0:
         payload = np.frombuffer(data, np.uint8, offset=info.header_size).copy()

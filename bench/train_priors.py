@@ -68,7 +68,8 @@ def main() -> None:
                 if picture.ndim == 3:
                     tally += debt.context_tallies(picture, budget, mono=False)
     p0 = ((tally[:, 0] + 1) << bitplane.PROB_BITS) // (tally.sum(axis=1) + 2)
-    table = ", ".join(str(int(v)) for v in p0)
+    values = [f"{int(v)}," for v in p0]
+    table = "\n".join("    " + " ".join(values[k : k + 12]) for k in range(0, len(values), 12))
     print(TEMPLATE.read_text().format(weight=args.weight, table=table), end="")
 
 

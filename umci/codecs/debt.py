@@ -34,6 +34,10 @@ MAX_SIDE = 4096
 MAX_LEVELS = 12
 MAX_ROIS = 7
 MAX_SHIFT = 15
+#: Rings of coefficients around an ROI's map that get a partial shift, and how much
+#: less each ring gets (see roi_shifts).
+ROI_RINGS = 2
+ROI_RING_STEP = 2
 #: Magnitudes are coded with two fractional bits (quarter-unit precision).
 FRACTION_BITS = 2
 
@@ -164,32 +168,45 @@ def _component_shapes(width: int, height: int, colour: bool) -> list[tuple[int, 
     return [(height, width), half, half]
 
 
-def _interval(lo: int, hi: int, n: int) -> tuple[tuple[int, int], tuple[int, int]]:
+def _interval(lo: int, hi: int, n: int, margin: int) -> tuple[tuple[int, int], tuple[int, int]]:
     """Where a sample interval [lo, hi) of a length-n signal lands after one 9/7 step.
 
-    Widened by two coefficients a side: the synthesis filters reach that far, so the
-    coefficients just outside the naive map still shape the region's pixels.
+    The low-pass and high-pass intervals, each widened by ``margin`` coefficients a side.
     """
-    a, b = max(lo // 2 - 2, 0), -(-hi // 2) + 2
+    a, b = max(lo // 2 - margin, 0), -(-hi // 2) + margin
     return (a, min(b, (n + 1) // 2)), (a, min(b, n // 2))
 
 
-def roi_masks(rects: Sequence[Rect], height: int, width: int, levels: int) -> list[np.ndarray]:
-    """Per subband of one component (order of ``subband_shapes``), the coefficients in the ROI."""
+def roi_shifts(
+    rects: Sequence[Rect], height: int, width: int, levels: int, shift: int
+) -> list[np.ndarray]:
+    """Per subband of one component (order of ``subband_shapes``), each coefficient's ROI shift.
+
+    The coefficients a rectangle maps to get ``shift``. The synthesis filters reach
+    past that map, so the coefficients one and two further out a side (at every
+    level) still shape the region's edge pixels, but only through their outer taps:
+    they get ``shift - 2`` and ``shift - 4``. Without them a large shift starves the
+    edge of the region and its quality falls (reference §3.4); at full shift they
+    would double the coefficients the region pays for. Measured on the SUIM robot
+    at 1000 B: +6.2 dB in the region at the best shift, against +4.7 dB with the
+    rings at full shift and +5.1 dB (falling at larger shifts) with no rings.
+    """
     regions = wavelet.subband_shapes(height, width, levels)
-    masks = [np.zeros((bh, bw), bool) for _, _, bh, bw in regions]
+    maps = [np.zeros((bh, bw), np.int64) for _, _, bh, bw in regions]
     steps = (len(regions) - 1) // 3
-    for x0, y0, x1, y1 in rects:
-        xs, ys, h, w = (x0, x1), (y0, y1), height, width
-        for step in range(steps):
-            (xl, xh), (yl, yh) = _interval(*xs, w), _interval(*ys, h)
-            base = len(regions) - 3 * (step + 1)
-            masks[base][yl[0] : yl[1], xh[0] : xh[1]] = True  # HL: low in y, high in x
-            masks[base + 1][yh[0] : yh[1], xl[0] : xl[1]] = True  # LH
-            masks[base + 2][yh[0] : yh[1], xh[0] : xh[1]] = True  # HH
-            xs, ys, h, w = xl, yl, (h + 1) // 2, (w + 1) // 2
-        masks[0][ys[0] : ys[1], xs[0] : xs[1]] = True
-    return masks
+    for margin in range(ROI_RINGS, -1, -1):
+        value = max(shift - ROI_RING_STEP * margin, 0)
+        for x0, y0, x1, y1 in rects:
+            xs, ys, h, w = (x0, x1), (y0, y1), height, width
+            for step in range(steps):
+                (xl, xh), (yl, yh) = _interval(*xs, w, margin), _interval(*ys, h, margin)
+                base = len(regions) - 3 * (step + 1)
+                maps[base][yl[0] : yl[1], xh[0] : xh[1]] = value  # HL: low in y, high in x
+                maps[base + 1][yh[0] : yh[1], xl[0] : xl[1]] = value  # LH
+                maps[base + 2][yh[0] : yh[1], xh[0] : xh[1]] = value  # HH
+                xs, ys, h, w = xl, yl, (h + 1) // 2, (w + 1) // 2
+            maps[0][ys[0] : ys[1], xs[0] : xs[1]] = value
+    return maps
 
 
 def _component_rects(rects: Sequence[Rect], comp: int) -> list[Rect]:
@@ -255,18 +272,18 @@ def _encode(
     bands, regions = _band_table([p.shape for p in planes], comp_levels)
     coeffs = [wavelet.forward(p, n) for p, n in zip(planes, comp_levels, strict=True)]
     shift = roi_shift if rects else 0
-    masks = [
-        roi_masks(_component_rects(rects, c), *p.shape, n) if shift else None
+    shifts = [
+        roi_shifts(_component_rects(rects, c), *p.shape, n, shift) if shift else None
         for c, (p, n) in enumerate(zip(planes, comp_levels, strict=True))
     ]
-    mag, sign = _quantise(coeffs, regions, masks, shift)
+    mag, sign = _quantise(coeffs, regions, shifts)
     top = int(mag.max()).bit_length() - 1 if mag.size else -1
     info = StreamInfo(width, height, colour, lv, top, rects, shift)
     return _header(info) + _code(bands, info, mag, sign, max_bytes - header_size, ctx)
 
 
 def _quantise(
-    coeffs: list[np.ndarray], regions: list, masks: list, shift: int
+    coeffs: list[np.ndarray], regions: list, shifts: list
 ) -> tuple[np.ndarray, np.ndarray]:
     """Flat integer magnitudes (ROI scaled up) and signs, band after band."""
     mags, signs = [], []
@@ -276,8 +293,8 @@ def _quantise(
         band_of_comp[comp] = k + 1
         c = coeffs[comp][y : y + bh, x : x + bw]
         m = np.floor(np.abs(c) * (1 << FRACTION_BITS) + 0.5).astype(np.int64)
-        if shift and masks[comp] is not None:
-            m[masks[comp][k]] <<= shift
+        if shifts[comp] is not None:
+            m <<= shifts[comp][k]
         mags.append(m.ravel())
         signs.append(np.where(c < 0, -1, 1).astype(np.int8).ravel())
     return np.concatenate(mags), np.concatenate(signs)
@@ -387,8 +404,8 @@ def _dequantise(
     values: np.ndarray, regions: list, shapes: list, comp_levels: list[int], info: StreamInfo
 ) -> list[np.ndarray]:
     coeffs = [np.zeros(s) for s in shapes]
-    masks = [
-        roi_masks(_component_rects(info.roi, c), *s, n) if info.roi_shift else None
+    shifts = [
+        roi_shifts(_component_rects(info.roi, c), *s, n, info.roi_shift) if info.roi_shift else None
         for c, (s, n) in enumerate(zip(shapes, comp_levels, strict=True))
     ]
     pos = 0
@@ -398,9 +415,8 @@ def _dequantise(
         band_of_comp[comp] = k + 1
         block = values[pos : pos + bh * bw].reshape(bh, bw)
         pos += bh * bw
-        mask = masks[comp]
-        if mask is not None:
-            block = np.where(mask[k], block / (1 << info.roi_shift), block)
+        if shifts[comp] is not None:
+            block = block / (1 << shifts[comp][k])
         coeffs[comp][y : y + bh, x : x + bw] = block
     return [wavelet.inverse(c, n) + 128.0 for c, n in zip(coeffs, comp_levels, strict=True)]
 

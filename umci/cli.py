@@ -13,13 +13,14 @@ from collections.abc import Sequence
 
 from umci import __version__
 from umci.commands import config as config_cmd
+from umci.commands import debt as debt_cmd
 from umci.commands import frame as frame_cmd
 from umci.errors import UmciError
 
 #: Exit status of a run stopped by a user error.
 EXIT_USAGE = 2
 
-_COMMANDS = (frame_cmd, config_cmd)
+_COMMANDS = (frame_cmd, config_cmd, debt_cmd)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -36,7 +36,7 @@ Rect = tuple[int, int, int, int]
 Coder = Callable[[Image, int], tuple[bytes, Image] | None]
 
 #: The 12 underwater photos beside the project checkout (``../shared/underwater-images``).
-DEFAULT_IMAGES = Path(__file__).resolve().parents[2].parent / "shared" / "underwater-images"
+DEFAULT_IMAGES = Path(__file__).resolve().parents[1].parent / "shared" / "underwater-images"
 IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff"})
 #: SUIM's label for robots and instruments, as OpenCV reads it (BGR).
 ROBOT_BGR = (0, 0, 255)
@@ -67,6 +67,10 @@ def run(
     if repeats < 1:
         raise UmciError(f"repeats must be at least 1, got {repeats}")
     say = progress or (lambda _message: None)
+    if images_dir is None and not DEFAULT_IMAGES.is_dir():
+        raise UmciError(
+            f"the shared underwater photos are not at {DEFAULT_IMAGES}; name a folder of photos"
+        )
     photos = load_photos(DEFAULT_IMAGES if images_dir is None else images_dir)
     say(f"{len(photos)} photos, budgets {', '.join(map(str, budgets))} B")
     usable, skipped = available_peers()

@@ -13,9 +13,10 @@ bitplanes of EBCOT, which put the bits that buy most quality first):
    so large empty areas cost a bit or two per plane.
 
 Every bit goes through an adaptive binary range coder with contexts from the
-neighbourhood (EBCOT's significance, sign and refinement contexts), the parent
-coefficient in the next coarser subband, and, for quadtree nodes, their level and
-significant neighbours.
+neighbourhood (EBCOT's significance, sign and refinement contexts) and, for quadtree
+nodes, their level, their significant neighbours and the co-located node of the
+parent subband (one level coarser). Contexts start from trained priors
+(:mod:`umci.codecs.priors`).
 
 The stream is embedded: the encoder stops when the output reaches its byte budget,
 and the decoder stops before the first decision that would need a byte it does not
@@ -34,11 +35,8 @@ import numpy as np
 from numba import njit
 
 # Columns of the per-subband table ``bands``.
-B_OFF, B_H, B_W, B_ORIENT, B_CCLASS, B_PARENT, B_SAMERES, B_LEVELS, B_RES = range(9)
-BAND_COLUMNS = 9
-#: Resolution classes of the significance contexts: coarse bands, the second finest
-#: level, the finest level (their statistics differ most).
-N_RES = 1
+B_OFF, B_H, B_W, B_ORIENT, B_CCLASS, B_PARENT, B_SAMERES, B_LEVELS = range(8)
+BAND_COLUMNS = 8
 #: Quadtree levels above the coefficients, at most (a 4096-wide subband needs 12).
 MAX_TREE = 13
 ORIENT_LL, ORIENT_HL, ORIENT_LH, ORIENT_HH = range(4)
@@ -55,10 +53,15 @@ PROB_MARGIN = 32
 COUNT_LIMIT = 600
 
 # Context layout.
-N_SIG = 2 * N_RES * 9
+# Few contexts on purpose: a 500-byte image codes about 4000 bits, and every extra
+# context is one more probability to learn from them (measured: splitting the
+# significance contexts by parent, orientation or resolution lost up to 0.1 dB).
+N_SIG = 2 * 9
 N_SIGN = 2 * 5
 N_REF = 2 * 3
-N_NODE = 2 * 8 * 3 * 2
+#: Quadtree node contexts tell apart levels 1, 2, 3 and 4 or more.
+NODE_LEVELS = 4
+N_NODE = 2 * NODE_LEVELS * 3 * 2
 CTX_SIG = 0
 CTX_SIGN = CTX_SIG + N_SIG
 CTX_REF = CTX_SIGN + N_SIGN
@@ -334,7 +337,7 @@ def _code_coefficient(
     off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
     orient, cc = bands[b, B_ORIENT], bands[b, B_CCLASS]
     idx = off + i * w + j
-    c = CTX_SIG + (cc * N_RES + bands[b, B_RES]) * 9 + _sig_context(hc, vc, dc, orient)
+    c = CTX_SIG + cc * 9 + _sig_context(hc, vc, dc, orient)
     bit = _code(decoding, st, buf, ctx, c, 0 if decoding else (mag[idx] >> n) & 1)
     if bit <= 0:
         return bit
@@ -463,7 +466,8 @@ def run(
                                 near += nodesig[tree[b, k, 0] + ii * kw + jj]
                     pk = k if same else k - 1
                     ps = _node_sig(sig, nodesig, bands, tree, parent, pk, i, j)
-                    c = CTX_NODE + ((cc * 8 + min(k, 3)) * 3 + min(near, 2)) * 2 + ps
+                    level = min(k, NODE_LEVELS) - 1
+                    c = CTX_NODE + ((cc * NODE_LEVELS + level) * 3 + min(near, 2)) * 2 + ps
                     truth = 0 if decoding else (1 if nodemax[node] >> n else 0)
                     bit = _code(decoding, st, buf, ctx, c, truth)
                     if bit < 0:

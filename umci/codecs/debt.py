@@ -149,9 +149,7 @@ def _band_table(shapes: list[tuple[int, int]], levels: list[int]) -> tuple[np.nd
                 parent, same = first, 1
             else:
                 parent, same = first + k - 3, 0
-            step = (len(comp_regions) - k + 2) // 3  # decomposition level, 1 = finest
-            res = 0 if k == 0 or step >= bitplane.N_RES else bitplane.N_RES - step
-            rows.append([offset, bh, bw, orient, min(comp, 1), parent, same, 0, res])
+            rows.append([offset, bh, bw, orient, min(comp, 1), parent, same, 0])
             regions.append((comp, y, x, bh, bw))
             offset += bh * bw
     return np.array(rows, np.int64).reshape(-1, bitplane.BAND_COLUMNS), regions

@@ -76,6 +76,7 @@ rov_pdus = st.builds(
     st.booleans(),
     st.integers(0, 63),
     st.binary(max_size=MAX_TRUNK),
+    st.booleans(),
 )
 
 addresses = st.integers(0, 15)

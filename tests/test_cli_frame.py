@@ -61,6 +61,7 @@ def test_rov_reply_vectors() -> None:
     assert no_image["pdu"] == {
         "ft": 0,
         "lt": 0,
+        "recovered": 0,
         "status": STATUS_JSON,
         "isn": 0,
         "ci": 0,
@@ -72,6 +73,7 @@ def test_rov_reply_vectors() -> None:
     assert trunk["pdu"] == {
         "ft": 1,
         "lt": 1,
+        "recovered": 0,
         "status": STATUS_JSON,
         "isn": 1,
         "ci": 0,

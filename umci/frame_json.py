@@ -110,6 +110,7 @@ def rov_pdu_to_json(pdu: RovPdu) -> dict[str, Any]:
     return {
         "ft": int(pdu.ft),
         "lt": int(pdu.lt),
+        "recovered": int(pdu.recovered),
         "status": status_to_json(pdu.status),
         "isn": pdu.isn,
         "ci": int(pdu.ci),
@@ -315,6 +316,7 @@ class _StatusJ(_Strict):
 class _RovPduJ(_Strict):
     ft: int = 0
     lt: int = 0
+    recovered: int = 0
     status: _StatusJ
     isn: int = 0
     ci: int = 0
@@ -403,7 +405,16 @@ def _payload_from_json(pdu: dict[str, Any], direction: str | None) -> bytes:
         s.x_m, s.y_m, s.z_m, s.heading_deg, s.roll_deg, s.pitch_deg,
     )  # fmt: skip
     return encode_rov_pdu(
-        RovPdu(status, bool(rov.ft), bool(rov.lt), rov.isn, bool(rov.ci), rov.itsn, trunk)
+        RovPdu(
+            status,
+            bool(rov.ft),
+            bool(rov.lt),
+            rov.isn,
+            bool(rov.ci),
+            rov.itsn,
+            trunk,
+            bool(rov.recovered),
+        )
     )
 
 

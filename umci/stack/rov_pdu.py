@@ -2,7 +2,8 @@
 
 ::
 
-    byte 0       FT:1 | LT:1 | -:1 | STATUS LENGTH:5   first trunk, last trunk, 12
+    byte 0       FT:1 | LT:1 | RC:1 | STATUS LENGTH:5  first trunk, last trunk, recovered,
+                                                       status length (12)
     bytes 1..12  status (:mod:`umci.stack.status`)
     byte 13      ISN:1 | CI:1 | ITSN:6                 image sequence bit (echoes EISN),
                                                        image cancelled, trunk index
@@ -14,11 +15,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from umci.errors import DecodeError, EncodeError
-from umci.stack.bits import Field, Layout, flag, reserved
+from umci.stack.bits import Field, Layout, flag
 from umci.stack.frame import MAX_PAYLOAD
 from umci.stack.status import STATUS_SIZE, RovStatus, decode_status, encode_status
 
-INFO = Layout("info", [flag("ft"), flag("lt"), reserved(1), Field("status_len", 5)])
+#: Bit 5 is unused in the original (always 0); the default profile sets it in the
+#: replies that follow a link-loss recovery, so the operator sees the ROV retraced.
+INFO = Layout("info", [flag("ft"), flag("lt"), flag("recovered"), Field("status_len", 5)])
 TRUNK_INFO = Layout("trunk_info", [Field("isn", 1), flag("ci"), Field("itsn", 6)])
 HEADER_SIZE = INFO.size + STATUS_SIZE + TRUNK_INFO.size
 #: The largest trunk one frame can carry.
@@ -36,6 +39,7 @@ class RovPdu:
     ci: bool = False
     itsn: int = 0
     trunk: bytes = b""
+    recovered: bool = False
 
 
 def encode_rov_pdu(pdu: RovPdu) -> bytes:
@@ -43,7 +47,9 @@ def encode_rov_pdu(pdu: RovPdu) -> bytes:
     if len(pdu.trunk) > MAX_TRUNK:
         raise EncodeError(f"{len(pdu.trunk)} bytes is more than {MAX_TRUNK}", field="trunk")
     return (
-        INFO.pack({"ft": pdu.ft, "lt": pdu.lt, "status_len": STATUS_SIZE})
+        INFO.pack(
+            {"ft": pdu.ft, "lt": pdu.lt, "recovered": pdu.recovered, "status_len": STATUS_SIZE}
+        )
         + encode_status(pdu.status)
         + TRUNK_INFO.pack({"isn": pdu.isn, "ci": pdu.ci, "itsn": pdu.itsn})
         + bytes(pdu.trunk)
@@ -70,4 +76,5 @@ def decode_rov_pdu(data: bytes) -> RovPdu:
         ci=bool(trunk_info["ci"]),
         itsn=trunk_info["itsn"],
         trunk=data[HEADER_SIZE:],
+        recovered=bool(info["recovered"]),
     )

@@ -1,0 +1,274 @@
+"""The RCP sessions (operator and ROV) against each other, with no simulator in between.
+
+A test drives both sides with an explicit clock: each cycle the operator builds its
+PDU, the ROV answers it, the operator reads the answer. Losses are modelled by not
+delivering a PDU.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from umci.stack.operator_session import (
+    ImageDelivered,
+    ImageDropped,
+    ImageProgress,
+    OperatorParams,
+    OperatorSession,
+    OrderState,
+    OrderUpdate,
+    StatusReceived,
+)
+from umci.stack.orders import GoTo, HoldChannel, ImageSettings, KeepOrientation, Move, NavMode
+from umci.stack.recovery import Position, Recovery, RecoveryParams
+from umci.stack.rov_session import (
+    Backtrack,
+    CancelRunning,
+    Execute,
+    ImageWanted,
+    LinkLost,
+    LinkRestored,
+    RovParams,
+    RovSession,
+    Teleop,
+)
+
+CYCLE = 0.64
+
+
+class Pair:
+    """An operator and a ROV session joined by a perfect link unless told otherwise."""
+
+    def __init__(self, trunk_len: int = 40):
+        self.now = 0.0
+        self.op = OperatorSession(OperatorParams(trunk_len=trunk_len, accept_timeout_s=10.0))
+        self.rov = RovSession(RovParams(trunk_len=trunk_len), self.now)
+        self.op_events: list[object] = []
+        self.rov_events: list[object] = []
+
+    def cycle(self, *, down: bool = False, up: bool = False) -> None:
+        """One TDMA cycle; ``down``/``up`` lose the operator's PDU or the ROV's reply."""
+        self.now += CYCLE
+        for pdu in self.rov.handle_timer(self.now):
+            self.op.receive(pdu, self.now)
+        pdu = self.op.next_pdu(self.now)
+        if pdu is not None and not down:
+            reply = self.rov.receive(pdu, self.now)
+            assert reply is not None
+            if not up:
+                self.op.receive(reply, self.now)
+        self.op_events += self.op.pop_events()
+        self.rov_events += self.rov.pop_events()
+
+    def run(self, cycles: int, **loss: bool) -> None:
+        for _ in range(cycles):
+            self.cycle(**loss)
+
+    def order_states(self, ticket: int) -> list[OrderState]:
+        return [
+            e.state for e in self.op_events if isinstance(e, OrderUpdate) and e.ticket == ticket
+        ]
+
+
+def test_every_valid_pdu_gets_exactly_one_reply() -> None:
+    pair = Pair()
+    pair.run(10)
+    assert pair.op.pdus_sent == 10
+    assert pair.rov.replies == 10
+    assert sum(isinstance(e, StatusReceived) for e in pair.op_events) == 10
+    assert pair.rov.receive(b"\x00", pair.now) is None  # not a PDU: no reply
+    assert pair.rov.replies == 10
+
+
+def test_teleoperation_is_sent_every_cycle_without_orders() -> None:
+    pair = Pair()
+    sticks = Move(x=50, r=-20, arm=True, mode=NavMode.STABILIZE)
+    pair.op.set_move(sticks)
+    pair.run(3)
+    assert [e.move for e in pair.rov_events if isinstance(e, Teleop)] == [sticks] * 3
+
+
+def test_goto_lifecycle_executes_once_and_ends_done() -> None:
+    pair = Pair()
+    goto = GoTo(3.0, -1.5, 2.0, 90)
+    ticket = pair.op.submit(goto, pair.now)
+    pair.run(3)
+    assert [e.order for e in pair.rov_events if isinstance(e, Execute)] == [goto]
+    assert pair.op.status is not None
+    assert pair.op.status.eoid == 1
+    assert not pair.op.status.ready
+    assert ticket.state is OrderState.ACCEPTED
+    # While the order runs the PDUs carry no sticks.
+    assert not [e for e in pair.rov_events if isinstance(e, Teleop)]
+    pair.rov.order_finished()
+    pair.run(1)
+    assert pair.order_states(ticket.id) == [
+        OrderState.QUEUED,
+        OrderState.SENT,
+        OrderState.ACCEPTED,
+        OrderState.DONE,
+    ]
+    pair.run(2)
+    assert [e for e in pair.rov_events if isinstance(e, Teleop)]  # sticks again
+
+
+def test_lost_acknowledgement_repeats_the_order_and_the_rov_ignores_the_duplicate() -> None:
+    pair = Pair()
+    ticket = pair.op.submit(KeepOrientation(270), pair.now)
+    pair.cycle(up=True)  # executed, but the reply with the new EOID is lost
+    pair.cycle(up=True)
+    pair.cycle()
+    assert sum(isinstance(e, Execute) for e in pair.rov_events) == 1
+    assert pair.rov.duplicates == 2
+    assert ticket.state is OrderState.DONE
+    assert pair.op.status is not None
+    assert pair.op.status.hold_heading
+
+
+def test_orders_run_one_after_another_and_alternate_oid() -> None:
+    pair = Pair()
+    first = pair.op.submit(KeepOrientation(10), pair.now)
+    second = pair.op.submit(KeepOrientation(20), pair.now)
+    pair.run(4)
+    assert first.state is second.state is OrderState.DONE
+    assert (first.oid, second.oid) == (0, 1)
+    assert [e.order for e in pair.rov_events if isinstance(e, Execute)] == [
+        KeepOrientation(10),
+        KeepOrientation(20),
+    ]
+
+
+def test_cancel_queued_and_running_orders() -> None:
+    pair = Pair()
+    running = pair.op.submit(GoTo(10.0, 0.0, 5.0, 0), pair.now)
+    queued = pair.op.submit(GoTo(20.0, 0.0, 5.0, 0), pair.now)
+    pair.op.cancel(queued.id, pair.now)
+    assert queued.state is OrderState.CANCELLED
+    pair.run(2)
+    assert running.state is OrderState.ACCEPTED
+    pair.op.cancel(running.id, pair.now)
+    pair.run(2)
+    assert running.state is OrderState.CANCELLED
+    assert any(isinstance(e, CancelRunning) for e in pair.rov_events)
+    assert pair.op.status is not None
+    assert pair.op.status.loc
+    assert pair.op.status.ready
+    assert sum(isinstance(e, Execute) for e in pair.rov_events) == 1
+
+
+def test_an_unreachable_rov_fails_the_order_by_timeout() -> None:
+    pair = Pair()
+    ticket = pair.op.submit(GoTo(1.0, 1.0, 1.0, 0), pair.now)
+    pair.run(int(12 / CYCLE), down=True)
+    assert ticket.state is OrderState.FAILED
+    assert "not accepted within 10 s" in ticket.reason
+
+
+def test_a_64_trunk_image_arrives_with_progressive_prefixes() -> None:
+    pair = Pair(trunk_len=40)
+    image = bytes(range(256)) * 9 + bytes(range(254))  # 2558 bytes: 64 trunks with its CRC
+    assert pair.rov.offer_image(image)
+    pair.run(64)
+    delivered = [e for e in pair.op_events if isinstance(e, ImageDelivered)]
+    assert [e.image for e in delivered] == [image]
+    prefixes = [e.prefix for e in pair.op_events if isinstance(e, ImageProgress)]
+    assert len(prefixes) == 63
+    assert all(image.startswith(p) for p in prefixes)
+    assert [len(p) for p in prefixes] == sorted(len(p) for p in prefixes)
+    assert ImageWanted() in pair.rov_events
+
+
+def test_lost_trunks_are_asked_for_again() -> None:
+    pair = Pair()
+    image = bytes(range(200))
+    pair.rov.offer_image(image)
+    pair.cycle()
+    pair.cycle(up=True)  # trunk 1 lost
+    pair.cycle(up=True)  # asked again (RIT = 1), lost again
+    pair.run(6)
+    delivered = [e.image for e in pair.op_events if isinstance(e, ImageDelivered)]
+    assert delivered == [image]
+
+
+def test_settings_change_cancels_the_image_once_and_the_next_one_survives() -> None:
+    pair = Pair()
+    pair.op.submit(ImageSettings((0, 0, 0, 0), 0, True, 398), pair.now)
+    pair.run(2)
+    pair.rov.offer_image(bytes(300))
+    pair.run(2)
+    pair.op.submit(ImageSettings((10, 10, 100, 100), 2, True, 798), pair.now)
+    pair.cycle()  # the ROV takes the new settings and drops the image in flight
+    # A new image comes before the operator acknowledged the cancel: refused, not lost.
+    assert not pair.rov.offer_image(bytes(500))
+    pair.run(2)
+    assert [e.reason for e in pair.op_events if isinstance(e, ImageDropped)] == [
+        "cancelled by the ROV"
+    ]
+    fresh = bytes(range(250))
+    assert pair.rov.offer_image(fresh)
+    pair.run(10)
+    assert [e.image for e in pair.op_events if isinstance(e, ImageDelivered)] == [fresh]
+
+
+def test_hold_channel_streams_images_while_the_operator_is_silent() -> None:
+    pair = Pair()
+    images = [bytes([k]) * 118 for k in range(1, 40)]  # 3 trunks each
+    pair.rov.offer_image(images[0])
+    ticket = pair.op.submit(HoldChannel(6), pair.now)
+    pair.cycle()
+    assert pair.rov.holding
+    silent_until = pair.now + 6 + 1  # the hold, then the operator's margin
+    k = 1
+    while pair.now < silent_until - 0.1:
+        pair.now += 0.05
+        for pdu in pair.rov.handle_timer(pair.now):
+            pair.op.receive(pdu, pair.now)
+        if any(isinstance(e, ImageWanted) for e in pair.rov.pop_events()):
+            pair.rov.offer_image(images[k])
+            k += 1
+        assert pair.op.next_pdu(pair.now) is None  # the operator stays silent
+        pair.op_events += pair.op.pop_events()
+    delivered = [e.image for e in pair.op_events if isinstance(e, ImageDelivered)]
+    # 6 s at one 57-byte PDU per 0.25 s: 24 trunks, 8 images of 3 trunks.
+    assert len(delivered) >= 7
+    assert delivered == images[: len(delivered)]
+    pair.run(2)
+    assert ticket.state is OrderState.DONE
+    assert not pair.rov.holding
+
+
+def test_link_loss_starts_backtracking_and_the_operator_sees_the_recovery() -> None:
+    pair = Pair()
+    for step in range(10):  # the ROV moves north while the link is up
+        pair.rov.update_vehicle(pair.now, position=Position(step * 1.0, 0, 5), heading_deg=0)
+        pair.cycle()
+        pair.now += 1.5
+    lost_at = pair.now + 5.1
+    pair.rov.handle_timer(lost_at)
+    assert any(isinstance(e, LinkLost) for e in pair.rov.pop_events())
+    pair.rov.update_vehicle(lost_at, position=Position(9.0, 0, 5), heading_deg=0)
+    targets = [e.target for e in pair.rov.pop_events() if isinstance(e, Backtrack)]
+    assert targets
+    assert targets[-1] is not None
+    assert targets[-1].north_m < 9.0
+    pair.now = lost_at + 1
+    pair.cycle()
+    assert any(isinstance(e, LinkRestored) for e in pair.rov_events)
+    recovered = [e.recovered for e in pair.op_events if isinstance(e, StatusReceived)]
+    assert recovered[-1]
+    assert not any(recovered[:-1])
+    assert pair.rov.recovery.losses == pair.rov.recovery.recovered == 1
+
+
+@pytest.mark.parametrize("tolerance", [0.5, 0.1])
+def test_breadcrumbs_are_popped_when_reached(tolerance: float) -> None:
+    rec = Recovery(RecoveryParams(tolerance_m=tolerance), now=0.0)
+    for t in range(9):
+        rec.update(float(t), Position(float(t), 0.0, 0.0))
+    assert rec.crumbs == 5  # one every 2 s: t = 0, 2, 4, 6, 8
+    assert rec.check(8.0 + 5.0)
+    assert rec.update(13.0, Position(8.0, 0.0, 0.0)) == Position(6.0, 0.0, 0.0)
+    assert rec.update(14.0, Position(6.0 + tolerance / 2, 0.0, 0.0)) == Position(4.0, 0.0, 0.0)
+    assert rec.heard_operator(15.0)
+    assert rec.time_lost_s == pytest.approx(2.0)
+    assert rec.update(16.0, Position(4.0, 0.0, 0.0)) is None

@@ -1,0 +1,360 @@
+"""The operator's side of UMCI-RCP with one ROV: orders with a lifecycle, teleoperation, images.
+
+Sans-IO: the link layer asks :meth:`OperatorSession.next_pdu` for the PDU of each
+TDMA cycle (the operator sends one every cycle, forever: it is also the heartbeat)
+and hands every ROV PDU to :meth:`OperatorSession.receive`. What a client must know
+comes out of :meth:`OperatorSession.pop_events`: statuses, every change of an
+order's state, image progress (each newly contiguous prefix, which a DEBT decoder
+can already show) and finished images.
+
+An order goes queued -> sent -> accepted (the ROV flipped EOID) -> done (the ROV is
+ready again), or ends cancelled (the ROV reported LOC after a CLO) or failed (no
+acceptance, or no completion, within its timeout: the original could wait forever).
+One high-level order is in flight at a time; while it is, the PDU carries it (until
+accepted) or NoOrder (until done) instead of the sticks, as in the original.
+"""
+
+from __future__ import annotations
+
+import enum
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from umci.errors import DecodeError
+from umci.stack.image import Reassembly
+from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
+from umci.stack.orders import HoldChannel, Move, NoOrder, Order
+from umci.stack.rov_pdu import RovPdu, decode_rov_pdu
+from umci.stack.status import RovStatus
+
+
+class OrderState(str, enum.Enum):
+    """Where an order is in its lifecycle."""
+
+    QUEUED = "queued"
+    SENT = "sent"
+    ACCEPTED = "accepted"
+    DONE = "done"
+    CANCELLED = "cancelled"
+    FAILED = "failed"
+
+    @property
+    def final(self) -> bool:
+        return self in (OrderState.DONE, OrderState.CANCELLED, OrderState.FAILED)
+
+
+@dataclass
+class Ticket:
+    """An order as the operator tracks it."""
+
+    id: int
+    order: Order
+    state: OrderState
+    created: float
+    updated: float
+    reason: str = ""
+    cancel_requested: bool = False
+    #: The order id bit it is sent with (the ROV's EOID when it was first sent).
+    oid: int | None = None
+
+
+# --- events ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StatusReceived:
+    """A ROV status arrived."""
+
+    status: RovStatus
+    recovered: bool
+    time: float
+
+
+@dataclass(frozen=True)
+class OrderUpdate:
+    """An order changed state."""
+
+    ticket: int
+    order: Order
+    state: OrderState
+    time: float
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class ImageProgress:
+    """More of the image in transfer is contiguous: ``prefix`` decodes to a coarser image."""
+
+    sequence: int
+    prefix: bytes
+    time: float
+
+
+@dataclass(frozen=True)
+class ImageDelivered:
+    """An image arrived whole, CRC checked."""
+
+    sequence: int
+    image: bytes
+    time: float
+
+
+@dataclass(frozen=True)
+class ImageDropped:
+    """An image transfer ended without a whole image (CRC failure, cancel, gaps)."""
+
+    sequence: int
+    reason: str
+    time: float
+
+
+OperatorEvent = StatusReceived | OrderUpdate | ImageProgress | ImageDelivered | ImageDropped
+
+
+@dataclass(frozen=True)
+class OperatorParams:
+    """Protocol parameters of the operator side (a profile chooses them)."""
+
+    trunk_len: int = 40
+    #: How long an order may wait for the ROV to accept it.
+    accept_timeout_s: float = 30.0
+    #: How long an accepted order may run before it counts as failed (GoTo legs are long).
+    done_timeout_s: float = 600.0
+    #: Extra silence after a hold-channel period, for the ROV's last PDUs to arrive.
+    hold_margin_s: float = 1.0
+
+
+class OperatorSession:
+    """The operator's protocol state for one ROV."""
+
+    def __init__(self, params: OperatorParams):
+        self.params = params
+        self.move = Move()
+        self.status: RovStatus | None = None
+        self.tickets: dict[int, Ticket] = {}
+        self.pdus_sent = 0
+        self._ids = itertools.count(1)
+        self._queue: list[Ticket] = []
+        self._current: Ticket | None = None
+        self._events: list[OperatorEvent] = []
+        self._eisn = 0
+        self._ic = False
+        self._cancelling_image = False
+        self._image = Reassembly(params.trunk_len)
+        self._image_seq = 0
+        self._shown = 0
+        self._silent_until = -1.0
+        self._hold_isn: int | None = None
+
+    # --- commands from clients ----------------------------------------------------
+
+    def set_move(self, move: Move) -> None:
+        """The latest teleoperation order, sent whenever no high-level order is in flight."""
+        self.move = move
+
+    def submit(self, order: Order, now: float) -> Ticket:
+        """Queue a high-level order; its progress comes out as :class:`OrderUpdate` events."""
+        if isinstance(order, Move | NoOrder):
+            raise ValueError("Move is sent with set_move and NoOrder needs no ticket")
+        ticket = Ticket(next(self._ids), order, OrderState.QUEUED, now, now)
+        self.tickets[ticket.id] = ticket
+        self._queue.append(ticket)
+        self._emit(ticket, OrderState.QUEUED, now)
+        return ticket
+
+    def cancel(self, ticket_id: int, now: float) -> None:
+        """Cancel an order: at once if still queued, else with CLO until the ROV confirms."""
+        ticket = self.tickets[ticket_id]
+        if ticket.state is OrderState.QUEUED:
+            self._queue.remove(ticket)
+            self._finish(ticket, OrderState.CANCELLED, now, "cancelled before it was sent")
+        elif not ticket.state.final:
+            ticket.cancel_requested = True
+
+    # --- the link ------------------------------------------------------------------
+
+    @property
+    def silent(self) -> bool:
+        """True while the ROV holds the channel: the operator must not transmit."""
+        return self._silent_until >= 0
+
+    def next_pdu(self, now: float) -> bytes | None:
+        """The PDU for this cycle, or None while the ROV holds the channel."""
+        self._check_timeouts(now)
+        if self._silent_until >= 0:
+            if now < self._silent_until:
+                return None
+            self._end_hold(now)
+        pdu = self._build(now)
+        self.pdus_sent += 1
+        return encode_operator_pdu(pdu)
+
+    def receive(self, data: bytes, now: float) -> None:
+        """Handle one ROV PDU (bad bytes are counted out by the caller and ignored here)."""
+        try:
+            pdu = decode_rov_pdu(data)
+        except DecodeError:
+            return
+        self.status = pdu.status
+        self._events.append(StatusReceived(pdu.status, pdu.recovered, now))
+        self._orders_from(pdu.status, now)
+        if self._silent_until >= 0:
+            self._hold_image(pdu, now)
+        else:
+            self._image_from(pdu, now)
+
+    def pop_events(self) -> list[OperatorEvent]:
+        """What happened since the last call, oldest first."""
+        events, self._events = self._events, []
+        return events
+
+    # --- orders ------------------------------------------------------------------------
+
+    def _build(self, now: float) -> OperatorPdu:
+        eoid = self.status.eoid if self.status is not None else 0
+        ticket = self._current
+        if ticket is None and self._queue:
+            ticket = self._current = self._queue.pop(0)
+        if ticket is None:
+            return self._pdu(self.move, eoid)
+        if ticket.cancel_requested:
+            return self._pdu(NoOrder(), eoid, clo=True)
+        if ticket.oid is None:
+            ticket.oid = eoid
+            self._emit(ticket, OrderState.SENT, now)
+        order = ticket.order if ticket.state is OrderState.SENT else NoOrder()
+        return self._pdu(order, ticket.oid)
+
+    def _pdu(self, order: Order, oid: int, *, clo: bool = False) -> OperatorPdu:
+        """A PDU with this session's image flags: RIT asks for the lowest missing trunk."""
+        return OperatorPdu(
+            order=order,
+            oid=oid,
+            clo=clo,
+            eisn=self._eisn,
+            ic=self._ic,
+            rit=min(self._image.lowest_missing, 63),
+        )
+
+    def _orders_from(self, status: RovStatus, now: float) -> None:
+        ticket = self._current
+        if ticket is None:
+            return
+        oid = ticket.oid
+        if ticket.cancel_requested and ticket.state is not OrderState.QUEUED:
+            if status.loc:
+                self._finish(ticket, OrderState.CANCELLED, now, "cancelled by the operator")
+            elif ticket.state is OrderState.ACCEPTED and status.ready and status.eoid != oid:
+                self._finish(ticket, OrderState.DONE, now, "finished before the cancel arrived")
+            return
+        if ticket.state is OrderState.SENT and oid is not None and status.eoid != oid:
+            self._emit(ticket, OrderState.ACCEPTED, now)
+            if isinstance(ticket.order, HoldChannel):
+                self._start_hold(ticket.order, now)
+        if ticket.state is OrderState.ACCEPTED and status.ready and self._silent_until < 0:
+            self._finish(ticket, OrderState.DONE, now)
+
+    def _check_timeouts(self, now: float) -> None:
+        ticket = self._current
+        if ticket is None or ticket.state.final:
+            return
+        if ticket.state is OrderState.SENT and now - ticket.updated > self.params.accept_timeout_s:
+            self._finish(
+                ticket,
+                OrderState.FAILED,
+                now,
+                f"not accepted within {self.params.accept_timeout_s:g} s",
+            )
+        elif (
+            ticket.state is OrderState.ACCEPTED
+            and now - ticket.updated > self.params.done_timeout_s
+        ):
+            self._finish(
+                ticket, OrderState.FAILED, now, f"not done within {self.params.done_timeout_s:g} s"
+            )
+
+    def _emit(self, ticket: Ticket, state: OrderState, now: float, reason: str = "") -> None:
+        ticket.state, ticket.updated, ticket.reason = state, now, reason
+        self._events.append(OrderUpdate(ticket.id, ticket.order, state, now, reason))
+
+    def _finish(self, ticket: Ticket, state: OrderState, now: float, reason: str = "") -> None:
+        self._emit(ticket, state, now, reason)
+        if self._current is ticket:
+            self._current = None
+
+    # --- images ------------------------------------------------------------------------
+
+    def _image_from(self, pdu: RovPdu, now: float) -> None:
+        if pdu.ci:
+            if not self._cancelling_image:
+                # The ROV dropped the image: start over, and say so until it stops saying CI.
+                self._next_image(now, "cancelled by the ROV")
+                self._ic = True
+                self._cancelling_image = True
+            return
+        self._cancelling_image = False
+        self._ic = False
+        if not pdu.trunk or pdu.isn != self._eisn:
+            return
+        self._store(pdu, now, self._next_image)
+
+    def _store(self, pdu: RovPdu, now: float, close: Callable[[float, str | None], None]) -> None:
+        """Add a trunk; ``close`` ends the transfer when it is whole or broken."""
+        try:
+            if not self._image.add(pdu.itsn, pdu.trunk, last=pdu.lt):
+                return
+        except DecodeError as exc:
+            close(now, f"inconsistent trunk: {exc}")
+            return
+        if self._image.complete:
+            try:
+                image = self._image.image()
+            except DecodeError as exc:
+                close(now, str(exc))
+                return
+            self._events.append(ImageDelivered(self._image_seq, image, now))
+            close(now, None)
+            return
+        prefix = self._image.prefix()
+        if len(prefix) > self._shown:
+            self._shown = len(prefix)
+            self._events.append(ImageProgress(self._image_seq, prefix, now))
+
+    def _next_image(self, now: float, dropped: str | None) -> None:
+        """Close the transfer and ask for the next image: EISN toggles (the ROV's cue)."""
+        self._reset_image(now, dropped)
+        self._eisn ^= 1
+
+    def _reset_image(self, now: float, dropped: str | None) -> None:
+        """Forget the transfer in progress; report it if it ended without a whole image."""
+        if dropped is not None and self._image.count:
+            self._events.append(ImageDropped(self._image_seq, dropped, now))
+        self._image = Reassembly(self.params.trunk_len)
+        self._image_seq += 1
+        self._shown = 0
+
+    # --- hold channel ------------------------------------------------------------------
+
+    def _start_hold(self, order: HoldChannel, now: float) -> None:
+        self._silent_until = now + order.seconds + self.params.hold_margin_s
+        self._hold_isn = None
+        self._reset_image(now, "the ROV took the channel")
+
+    def _hold_image(self, pdu: RovPdu, now: float) -> None:
+        """The ROV streams on its own: its ISN is its own image bit, nothing is repeated."""
+        if not pdu.trunk:
+            return
+        if self._hold_isn is not None and pdu.isn != self._hold_isn:
+            self._reset_image(now, "incomplete when the next image began")
+        self._hold_isn = pdu.isn
+        self._store(pdu, now, self._reset_image)
+
+    def _end_hold(self, now: float) -> None:
+        self._silent_until = -1.0
+        self._hold_isn = None
+        # The ROV dropped what it was streaming; the next image starts from trunk 0.
+        self._reset_image(now, "incomplete when the hold channel ended")
+        ticket = self._current
+        if ticket is not None and ticket.state is OrderState.ACCEPTED:
+            self._finish(ticket, OrderState.DONE, now)

@@ -1,0 +1,324 @@
+"""The ROV's side of UMCI-RCP: one reply per operator PDU, orders, images, link loss.
+
+Sans-IO: :meth:`RovSession.receive` takes an operator PDU's bytes and the time and
+returns the reply PDU to send (exactly one per valid PDU: the poll/response of the
+point-to-point TDMA); what the vehicle, the camera and the logs must do comes out of
+:meth:`RovSession.pop_events`. The vehicle layer feeds the pose in with
+:meth:`RovSession.update_vehicle` and says when a GoTo is reached with
+:meth:`RovSession.order_finished`; the camera pipeline hands encoded images to
+:meth:`RovSession.offer_image` whenever :class:`ImageWanted` asked for one.
+
+Orders follow the original's 1-bit handshake: an order is executed only when its OID
+equals the ROV's EOID, which then flips (the operator's acknowledgement); a repeat
+of an order already taken has OID != EOID and is ignored. CLO with OID == EOID
+cancels the running order and sets LOC (the original never set it, so its operator
+could not tell a cancel from a completion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from umci.errors import DecodeError
+from umci.stack.image import make_image_object, split_trunks
+from umci.stack.operator_pdu import OperatorPdu, decode_operator_pdu
+from umci.stack.orders import (
+    DisableKeepOrientation,
+    GoTo,
+    HoldChannel,
+    ImageSettings,
+    KeepOrientation,
+    Move,
+    NavMode,
+    NoOrder,
+    Order,
+)
+from umci.stack.recovery import LinkState, Position, Recovery, RecoveryParams
+from umci.stack.rov_pdu import RovPdu, encode_rov_pdu
+from umci.stack.status import RovStatus
+
+# --- events ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Teleop:
+    """Sticks, arm/disarm and flight mode from the operator's latest Move."""
+
+    move: Move
+
+
+@dataclass(frozen=True)
+class Execute:
+    """Start a high-level order (GoTo, heading hold, hold channel, image settings)."""
+
+    order: Order
+
+
+@dataclass(frozen=True)
+class CancelRunning:
+    """Stop the running order (the operator cancelled it, or a new one replaces it)."""
+
+
+@dataclass(frozen=True)
+class ImageWanted:
+    """The transfer slot is free: hand the next encoded image to ``offer_image``."""
+
+
+@dataclass(frozen=True)
+class LinkLost:
+    """No operator PDU for the heartbeat timeout: recovery starts."""
+
+    time: float
+
+
+@dataclass(frozen=True)
+class LinkRestored:
+    """An operator PDU arrived after a loss: recovery ends."""
+
+    time: float
+
+
+@dataclass(frozen=True)
+class Backtrack:
+    """While the link is lost: go to this breadcrumb (None: none left, hold position)."""
+
+    target: Position | None
+
+
+RovEvent = Teleop | Execute | CancelRunning | ImageWanted | LinkLost | LinkRestored | Backtrack
+
+
+@dataclass(frozen=True)
+class RovParams:
+    """Protocol parameters of the ROV side (a profile chooses them)."""
+
+    trunk_len: int = 40
+    recovery: RecoveryParams = field(default_factory=RecoveryParams)
+    #: Set the info byte's ``recovered`` bit after a link loss (the paper profile does not).
+    report_recovery: bool = True
+    #: Time between two PDUs of the hold-channel stream: the link's airtime per frame
+    #: (the original paced at 1850 bit/s: 57 bytes every 0.25 s).
+    hold_interval_s: float = 0.25
+
+
+class RovSession:
+    """One ROV's protocol state."""
+
+    def __init__(self, params: RovParams, now: float):
+        self.params = params
+        self.status = RovStatus()
+        self.recovery = Recovery(params.recovery, now)
+        self.settings: ImageSettings | None = None
+        self.replies = 0
+        self.duplicates = 0
+        self._events: list[RovEvent] = [ImageWanted()]
+        self._running: Order | None = None
+        self._trunks: list[bytes] | None = None
+        self._cancel_pending = False
+        self._last_eisn: int | None = None
+        self._recovered_until = -1.0
+        self._hold_until: float | None = None
+        self._hold_next = 0.0
+        self._hold_trunk = 0
+        self._hold_isn = 0
+
+    # --- inputs from the vehicle and the camera ------------------------------------
+
+    def update_vehicle(
+        self,
+        now: float,
+        *,
+        position: Position,
+        heading_deg: int,
+        roll_deg: int = 0,
+        pitch_deg: int = 0,
+        armed: bool = False,
+        mode: NavMode = NavMode.MANUAL,
+    ) -> None:
+        """The vehicle's latest state: goes into the status, and into the breadcrumbs."""
+        self.status = replace(
+            self.status,
+            x_m=position.north_m,
+            y_m=position.east_m,
+            z_m=position.down_m,
+            heading_deg=heading_deg,
+            roll_deg=roll_deg,
+            pitch_deg=pitch_deg,
+            armed=armed,
+            mode=mode,
+        )
+        target = self.recovery.update(now, position)
+        if self.recovery.state is LinkState.LOST:
+            self._events.append(Backtrack(target))
+
+    def order_finished(self) -> None:
+        """The running order (a GoTo) is done: the status says ready again."""
+        self._running = None
+        self.status = replace(self.status, ready=True)
+
+    def offer_image(self, image: bytes) -> bool:
+        """Load an encoded image for transfer; False while one is in flight or cancelling."""
+        if self._trunks is not None or self._cancel_pending:
+            return False
+        self._trunks = split_trunks(make_image_object(image), self.params.trunk_len)
+        return True
+
+    def cancel_image(self) -> None:
+        """Drop the image in flight and tell the operator (CI) until it acknowledges (IC)."""
+        if self._trunks is not None:
+            self._trunks = None
+            self._cancel_pending = True
+
+    # --- the link ---------------------------------------------------------------------
+
+    @property
+    def holding(self) -> bool:
+        """Streaming image trunks on its own (hold channel) while the operator is silent."""
+        return self._hold_until is not None
+
+    def next_timer(self) -> float:
+        """When :meth:`handle_timer` wants to run: the next hold-channel PDU or the heartbeat."""
+        if self._hold_until is not None:
+            return min(self._hold_next, self._hold_until)
+        return self.recovery.next_timer()
+
+    def handle_timer(self, now: float) -> list[bytes]:
+        """Send the hold-channel stream when due, and watch the heartbeat; PDUs to send."""
+        if self._hold_until is not None:
+            if now >= self._hold_until:
+                self._end_hold()
+            elif now >= self._hold_next:
+                self._hold_next += self.params.hold_interval_s
+                pdu = self._hold_pdu()
+                return [] if pdu is None else [encode_rov_pdu(pdu)]
+            return []
+        if self.recovery.check(now):
+            self._events.append(LinkLost(now))
+        return []
+
+    def receive(self, data: bytes, now: float) -> bytes | None:
+        """Handle one operator PDU; return the reply PDU, or None if ``data`` is not a PDU."""
+        try:
+            pdu = decode_operator_pdu(data)
+        except DecodeError:
+            return None
+        if self.recovery.heard_operator(now):
+            self._events.append(LinkRestored(now))
+            # Flag the replies of the next heartbeat period, so a lost reply cannot hide it.
+            self._recovered_until = now + self.params.recovery.timeout_s
+        self._images_from(pdu)
+        self._orders_from(pdu, now)
+        reply = self._reply(pdu)
+        if self.params.report_recovery and now <= self._recovered_until:
+            reply = replace(reply, recovered=True)
+        self.replies += 1
+        return encode_rov_pdu(reply)
+
+    def pop_events(self) -> list[RovEvent]:
+        """What happened since the last call, oldest first."""
+        events, self._events = self._events, []
+        return events
+
+    # --- internals --------------------------------------------------------------------
+
+    def _images_from(self, pdu: OperatorPdu) -> None:
+        if self._cancel_pending and pdu.ic:
+            # The acknowledgement of a cancel also toggles EISN: that toggle is part
+            # of the handshake, not news of a delivered image (the original dropped an
+            # image loaded in between here).
+            self._cancel_pending = False
+            self._last_eisn = pdu.eisn
+            self._events.append(ImageWanted())
+            return
+        if self._last_eisn is not None and pdu.eisn != self._last_eisn and not self._cancel_pending:
+            # The operator finished (or gave up on) the image: free the slot.
+            self._trunks = None
+            self._events.append(ImageWanted())
+        self._last_eisn = pdu.eisn
+
+    def _orders_from(self, pdu: OperatorPdu, now: float) -> None:
+        order = pdu.order
+        if isinstance(order, Move):
+            self._events.append(Teleop(order))
+            return
+        if pdu.oid != self.status.eoid:
+            if not isinstance(order, NoOrder) or pdu.clo:
+                self.duplicates += 1
+            return
+        if pdu.clo:
+            if self._running is not None:
+                self._events.append(CancelRunning())
+            self._running = None
+            self.status = replace(self.status, ready=True, loc=True)
+            return
+        if isinstance(order, NoOrder):
+            return
+        if self._running is not None:
+            self._events.append(CancelRunning())
+        self._execute(order, now)
+        self.status = replace(self.status, eoid=1 - self.status.eoid, loc=False)
+
+    def _execute(self, order: Order, now: float) -> None:
+        self._events.append(Execute(order))
+        if isinstance(order, GoTo | HoldChannel):
+            self._running = order
+            self.status = replace(self.status, ready=False)
+        if isinstance(order, HoldChannel):
+            # The reply to this PDU (with the flipped EOID) goes first; the stream follows.
+            self._hold_until = now + order.seconds
+            self._hold_next = now + self.params.hold_interval_s
+            self._hold_trunk = 0
+            self.recovery.suspend(self._hold_until)
+        elif isinstance(order, KeepOrientation):
+            self.status = replace(self.status, hold_heading=True)
+        elif isinstance(order, DisableKeepOrientation):
+            self.status = replace(self.status, hold_heading=False)
+        elif isinstance(order, ImageSettings):
+            if self.settings is not None and order != self.settings:
+                self.cancel_image()  # once per change, not once per frame
+            self.settings = order
+
+    def _hold_pdu(self) -> RovPdu | None:
+        """The next trunk of the hold stream (own sequence bit, no retransmission)."""
+        trunks = self._trunks
+        if trunks is None:
+            return None
+        k = self._hold_trunk
+        pdu = RovPdu(
+            self.status,
+            ft=k == 0,
+            lt=k == len(trunks) - 1,
+            isn=self._hold_isn,
+            itsn=k,
+            trunk=trunks[k],
+        )
+        self._hold_trunk += 1
+        if self._hold_trunk == len(trunks):
+            self._trunks = None
+            self._hold_trunk = 0
+            self._hold_isn ^= 1
+            self._events.append(ImageWanted())
+        return pdu
+
+    def _end_hold(self) -> None:
+        self._hold_until = None
+        self._running = None
+        self._trunks = None
+        self._hold_trunk = 0
+        self.status = replace(self.status, ready=True)
+        self._events.append(ImageWanted())
+
+    def _reply(self, pdu: OperatorPdu) -> RovPdu:
+        trunks = self._trunks
+        if trunks is None:
+            return RovPdu(self.status, ci=self._cancel_pending)
+        k = min(pdu.rit, len(trunks) - 1)
+        return RovPdu(
+            self.status,
+            ft=k == 0,
+            lt=k == len(trunks) - 1,
+            isn=pdu.eisn,
+            ci=False,
+            itsn=k,
+            trunk=trunks[k],
+        )

@@ -14,6 +14,7 @@ executes it (a GoTo) through the same path as the operator's GoTo orders.
 from __future__ import annotations
 
 import enum
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -25,6 +26,12 @@ class Position:
     north_m: float
     east_m: float
     down_m: float
+
+    def distance_to(self, other: Position) -> float:
+        """Straight-line distance in metres."""
+        return math.dist(
+            (self.north_m, self.east_m, self.down_m), (other.north_m, other.east_m, other.down_m)
+        )
 
     def near(self, other: Position, tolerance_m: float) -> bool:
         """Within ``tolerance_m`` of ``other`` on every axis (the original's test)."""

@@ -1,0 +1,138 @@
+"""The simulated medium: timing, range, bit errors, collisions, FIFO overflow; determinism."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from umci.config import MODEM_CATALOGUE
+from umci.errors import DecodeError
+from umci.simnet.channel import Channel, mean_std
+from umci.simnet.scheduler import Scheduler
+from umci.stack.frame import Frame, Framing, decode_frame, encode_frame
+from umci.stack.recovery import Position
+
+S100 = MODEM_CATALOGUE["s100"]
+
+
+def make(model=S100, positions=None, seed=1, terminator=0):  # type: ignore[no-untyped-def]
+    sched = Scheduler()
+    got: list[tuple[float, str, str, bytes]] = []
+    where = positions or {"op": Position(0, 0, 0), "rov": Position(2, 0, 0)}
+    channel = Channel(
+        "rf0",
+        model,
+        list(where),
+        scheduler=sched,
+        rng=random.Random(seed),
+        position=lambda n: where[n],
+        deliver=lambda r, s, f: got.append((sched.now, r, s, f)),
+        terminator_bytes=terminator,
+    )
+    return sched, channel, got, where
+
+
+def frame(n: int = 11) -> bytes:
+    return encode_frame(Frame(bytes(n - 4)), Framing.PAPER)
+
+
+def test_scheduler_runs_in_time_order_and_keeps_ties_in_order() -> None:
+    sched = Scheduler()
+    out: list[str] = []
+    sched.at(2.0, lambda: out.append("c"))
+    sched.at(1.0, lambda: out.append("a"))
+    sched.at(1.0, lambda: out.append("b"))
+    cancelled = sched.at(1.5, lambda: out.append("x"))
+    cancelled.cancel()
+    sched.run(until=1.9)
+    assert out == ["a", "b"]
+    assert sched.now == 1.9
+    sched.run(until=5)
+    assert out == ["a", "b", "c"]
+
+
+def test_delay_is_intrinsic_plus_airtime_plus_propagation() -> None:
+    model = S100.model_copy(update={"jitter_ms": 0.0})
+    sched, channel, got, _ = make(model, terminator=2)
+    channel.send("op", frame(14))
+    sched.run(10)
+    ((t, receiver, sender, data),) = got
+    expected = 0.08528 + 16 * 8 / 1900 + 2 * model.propagation_ms_per_m / 1000
+    assert t == pytest.approx(expected)
+    assert (receiver, sender, data) == ("rov", "op", frame(14))
+    stats = channel.stats["op->rov"]
+    assert stats.frames_received == 1
+    assert stats.bytes_received == 16
+
+
+def test_jitter_is_a_normal_spread_of_the_delay() -> None:
+    sched, channel, _, _ = make(seed=7)
+    for k in range(400):
+        sched.at(k * 1.0, lambda: channel.send("op", frame()))
+    sched.run(1000)
+    _, std = mean_std(channel.stats["op->rov"].delays)
+    assert std == pytest.approx(S100.jitter_ms / 1000, rel=0.15)
+
+
+def test_out_of_range_is_lost_with_its_cause() -> None:
+    sched, channel, got, _ = make(positions={"op": Position(0, 0, 0), "rov": Position(9, 0, 0)})
+    channel.send("op", frame())
+    sched.run(10)
+    assert got == []
+    assert channel.stats["op->rov"].lost["range"] == 1
+
+
+def test_bit_errors_corrupt_frames_so_their_crc_fails() -> None:
+    model = S100.model_copy(update={"ber": 0.01})
+    sched, channel, got, _ = make(model)
+    for k in range(200):
+        sched.at(k * 0.5, lambda: channel.send("op", frame(30)))
+    sched.run(1000)
+    stats = channel.stats["op->rov"]
+    assert stats.lost["ber"] > 150  # 1 - 0.99**240 = 91 % of frames hit
+    bad = [f for *_, f in got if f != frame(30)]
+    assert len(bad) == stats.lost["ber"]
+    for f in bad:  # each is rejected by the receiver's frame decoder
+        with pytest.raises(DecodeError):
+            decode_frame(f, Framing.PAPER)
+
+
+def test_overlapping_receptions_collide_and_half_duplex_blocks() -> None:
+    where = {"a": Position(0, 0, 0), "b": Position(1, 0, 0), "c": Position(2, 0, 0)}
+    model = S100.model_copy(update={"jitter_ms": 0.0})
+    sched, channel, got, _ = make(model, positions=where)
+    channel.send("a", frame(40))
+    channel.send("c", frame(40))
+    sched.run(10)
+    assert channel.stats["a->b"].lost["collision"] == 1
+    assert channel.stats["c->b"].lost["collision"] == 1
+    # a and c transmit at the same time: half duplex, neither hears the other.
+    assert channel.stats["a->c"].lost["collision"] == 1
+    assert got == []
+
+
+def test_a_busy_modem_queues_then_overflows() -> None:
+    model = S100.model_copy(update={"jitter_ms": 0.0, "tx_fifo_bytes": 50})
+    sched, channel, got, _ = make(model)
+    results = [channel.send("op", frame(20)) for _ in range(5)]
+    assert results == [True, True, True, False, False]  # one on air, two (40 B) queued
+    sched.run(10)
+    assert len(got) == 3
+    assert channel.stats["op->rov"].lost["overflow"] == 2
+    times = [t for t, *_ in got]
+    # Every queued frame pays the intrinsic delay again, after the previous one.
+    assert times[1] - times[0] == pytest.approx(0.08528 + 20 * 8 / 1900 + 100e-6, rel=1e-3)
+
+
+def test_same_seed_same_run() -> None:
+    def run(seed: int) -> list[float]:
+        model = S100.model_copy(update={"ber": 0.002})
+        sched, channel, got, _ = make(model, seed=seed)
+        for k in range(50):
+            sched.at(k * 0.7, lambda: channel.send("op", frame(20)))
+        sched.run(100)
+        return [t for t, *_ in got]
+
+    assert run(3) == run(3)
+    assert run(3) != run(4)

@@ -1,0 +1,240 @@
+"""The simulated medium of one link: airtime, delays, range, bit errors, collisions.
+
+The model is the original simulator's custom device and channel (reference §5.2),
+without its known defects:
+
+* a frame handed to an idle modem waits the modem's intrinsic delay plus a jitter,
+  then occupies the medium for its airtime (bytes x 8 / bit rate); a frame handed to
+  a busy modem waits in its TX FIFO (bounded in bytes: what does not fit is lost,
+  ``overflow``) and pays the intrinsic delay too when its turn comes (the original
+  skipped it for queued frames);
+* each receiver hears it after the propagation delay (per metre) if it lies within
+  the sender's range window (else ``range``);
+* two receptions overlapping at a receiver are both lost (``collision``), and so is
+  a reception while the receiver itself transmits on a half-duplex modem;
+* bit errors are drawn i.i.d. at the bit error rate, constant or a function of the
+  distance; a frame hit by any is delivered with those bits flipped, so the
+  receiver's CRC rejects it as a real one would (counted ``ber``).
+
+Jitter is a zero-mean normal with the model's ``jitter_ms`` as standard deviation,
+cut so that no frame leaves before it was handed over: a modem's latency varies
+around its typical value and rarely far from it.
+
+Everything is counted per direction (``sender->receiver``), the way the report and
+the paper's Table 4 present it.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import random
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from umci.config import ModemModel
+from umci.simnet.scheduler import Scheduler
+from umci.stack.recovery import Position
+
+#: Gap between two frames of one modem's FIFO, as in the original simulator.
+FIFO_GAP_S = 100e-6
+
+
+class LossCause(str, enum.Enum):
+    """Why a frame did not reach a receiver."""
+
+    BER = "ber"
+    COLLISION = "collision"
+    RANGE = "range"
+    OVERFLOW = "overflow"
+
+
+@dataclass
+class DirectionStats:
+    """What one sender sent one receiver over one link."""
+
+    frames_sent: int = 0
+    frames_received: int = 0
+    bytes_received: int = 0
+    lost: dict[str, int] = field(default_factory=lambda: {c.value: 0 for c in LossCause})
+    delays: list[float] = field(default_factory=list)
+    tx_starts: list[float] = field(default_factory=list)
+
+
+@dataclass
+class _Reception:
+    sender: str
+    start: float
+    end: float
+    collided: bool = False
+
+
+@dataclass
+class _Modem:
+    """One node's modem on this link."""
+
+    busy_until: float = 0.0
+    fifo: list[tuple[bytes, float]] = field(default_factory=list)
+    fifo_bytes: int = 0
+    tx: list[tuple[float, float]] = field(default_factory=list)
+    rx: list[_Reception] = field(default_factory=list)
+
+
+Deliver = Callable[[str, str, bytes], None]
+"""``deliver(receiver, sender, frame)``: a frame reached a receiver's modem."""
+
+
+class Channel:
+    """One link's medium shared by its nodes."""
+
+    def __init__(
+        self,
+        name: str,
+        model: ModemModel,
+        nodes: list[str],
+        *,
+        scheduler: Scheduler,
+        rng: random.Random,
+        position: Callable[[str], Position],
+        deliver: Deliver,
+        terminator_bytes: int = 0,
+    ):
+        self.name = name
+        self.model = model
+        self.nodes = list(nodes)
+        self.scheduler = scheduler
+        self.rng = rng
+        self.position = position
+        self.deliver = deliver
+        self.terminator_bytes = terminator_bytes
+        self.stats = {
+            f"{a}->{b}": DirectionStats() for a in self.nodes for b in self.nodes if a != b
+        }
+        self.busy_time = 0.0
+        self._modems = {n: _Modem() for n in self.nodes}
+        self._ber = model.ber_function()
+
+    def airtime(self, size: int) -> float:
+        """Seconds a frame of ``size`` bytes (plus the modem's terminator) occupies the medium."""
+        return (size + self.terminator_bytes) * 8 / self.model.bit_rate_bps
+
+    def send(self, sender: str, frame: bytes) -> bool:
+        """Hand a frame to ``sender``'s modem; False when its TX FIFO cannot take it."""
+        modem = self._modems[sender]
+        now = self.scheduler.now
+        if modem.busy_until > now or modem.fifo:
+            size = len(frame) + self.terminator_bytes
+            if modem.fifo_bytes + size > self.model.tx_fifo_bytes:
+                for receiver in self.nodes:
+                    if receiver != sender:
+                        direction = self.stats[f"{sender}->{receiver}"]
+                        direction.frames_sent += 1
+                        direction.lost[LossCause.OVERFLOW.value] += 1
+                return False
+            modem.fifo.append((frame, now))
+            modem.fifo_bytes += size
+            return True
+        self._start(sender, frame, now, now)
+        return True
+
+    def _start(self, sender: str, frame: bytes, requested: float, now: float) -> None:
+        modem = self._modems[sender]
+        delay = self.model.intrinsic_delay_ms / 1000
+        if self.model.jitter_ms:
+            delay = max(delay + self.rng.gauss(0.0, self.model.jitter_ms / 1000), 0.0)
+        start = max(now, modem.busy_until) + delay
+        end = start + self.airtime(len(frame))
+        modem.busy_until = end
+        modem.tx.append((start, end))
+        self.busy_time += end - start
+        if self.model.half_duplex:
+            for reception in modem.rx:
+                if reception.start < end and start < reception.end:
+                    reception.collided = True
+        for receiver in self.nodes:
+            if receiver != sender:
+                self._propagate(sender, receiver, frame, requested, start, end)
+        self.scheduler.at(end, lambda: self._tx_done(sender))
+
+    def _propagate(
+        self, sender: str, receiver: str, frame: bytes, requested: float, start: float, end: float
+    ) -> None:
+        direction = self.stats[f"{sender}->{receiver}"]
+        direction.frames_sent += 1
+        direction.tx_starts.append(start)
+        distance = self.position(sender).distance_to(self.position(receiver))
+        if not self.model.min_range_m <= distance <= self.model.max_range_m:
+            direction.lost[LossCause.RANGE.value] += 1
+            return
+        delay = self.model.propagation_ms_per_m * distance / 1000
+        reception = _Reception(sender, start + delay, end + delay)
+        target = self._modems[receiver]
+        for other in target.rx:
+            if other.start < reception.end and reception.start < other.end:
+                other.collided = reception.collided = True
+        if self.model.half_duplex:
+            for tx_start, tx_end in target.tx:
+                if tx_start < reception.end and reception.start < tx_end:
+                    reception.collided = True
+        target.rx.append(reception)
+        received = self._bit_errors(frame, distance)
+        self.scheduler.at(
+            reception.end,
+            lambda: self._rx_done(receiver, reception, frame, received, requested, direction),
+        )
+
+    def _bit_errors(self, frame: bytes, distance: float) -> bytes:
+        """The frame as it arrives: itself, or with the bits that errors flipped."""
+        ber = min(max(self._ber(distance), 0.0), 1.0)
+        bits = 8 * len(frame)
+        if ber <= 0 or self.rng.random() >= 1 - (1 - ber) ** bits:
+            return frame
+        data = bytearray(frame)
+        # At least one error (that is the draw above); more are rare at realistic BERs.
+        flips = 1 + sum(self.rng.random() < ber for _ in range(bits - 1)) if ber > 1e-3 else 1
+        for _ in range(flips):
+            bit = self.rng.randrange(bits)
+            data[bit // 8] ^= 1 << (bit % 8)
+        return bytes(data)
+
+    def _rx_done(
+        self,
+        receiver: str,
+        reception: _Reception,
+        frame: bytes,
+        received: bytes,
+        requested: float,
+        direction: DirectionStats,
+    ) -> None:
+        self._modems[receiver].rx.remove(reception)
+        if reception.collided:
+            direction.lost[LossCause.COLLISION.value] += 1
+            return
+        if received is not frame:
+            direction.lost[LossCause.BER.value] += 1
+        else:
+            direction.frames_received += 1
+            direction.bytes_received += len(frame) + self.terminator_bytes
+            direction.delays.append(self.scheduler.now - requested)
+        self.deliver(receiver, reception.sender, received)
+
+    def _tx_done(self, sender: str) -> None:
+        modem = self._modems[sender]
+        now = self.scheduler.now
+        modem.tx = [(s, e) for s, e in modem.tx if e > now]
+        if modem.fifo and modem.busy_until <= now:
+            frame, requested = modem.fifo.pop(0)
+            modem.fifo_bytes -= len(frame) + self.terminator_bytes
+            self._start(sender, frame, requested, now + FIFO_GAP_S)
+
+    def utilisation(self, duration: float) -> float:
+        """Fraction of ``duration`` during which some transmission occupied the medium."""
+        return min(self.busy_time / duration, 1.0) if duration > 0 else 0.0
+
+
+def mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and (population) standard deviation; zeros for no values."""
+    if not values:
+        return 0.0, 0.0
+    mean = sum(values) / len(values)
+    return mean, math.sqrt(sum((v - mean) ** 2 for v in values) / len(values))

@@ -125,6 +125,8 @@ class ModemModel(_Model):
     mtu_bytes: Annotated[int, Field(ge=1, le=MAX_MTU_BYTES)] = MAX_MTU_BYTES
     #: The device does its own medium access (EvoLogics), so UMCI's TDMA only paces it.
     own_mac: bool = False
+    #: Bytes the modem needs after each packet and sends with it (the S100's CR LF).
+    terminator_bytes: Annotated[int, Field(ge=0, le=8)] = 0
 
     @field_validator("ber", mode="before")
     @classmethod
@@ -199,6 +201,7 @@ MODEM_CATALOGUE: Mapping[str, ModemModel] = MappingProxyType(
             half_duplex=True,
             mtu_bytes=MAX_MTU_BYTES,
             own_mac=False,
+            terminator_bytes=2,
         ),
         # EvoLogics S2CR acoustic modem, burst data mode; it runs its own medium access.
         "s2cr-burst": ModemModel(

@@ -82,6 +82,8 @@ class _Modem:
 
 Deliver = Callable[[str, str, bytes], None]
 """``deliver(receiver, sender, frame)``: a frame reached a receiver's modem."""
+Trace = Callable[[dict[str, object]], None]
+"""Receives one dict per channel event (``tx``, ``rx``, ``lost`` with its cause)."""
 
 
 class Channel:
@@ -98,6 +100,7 @@ class Channel:
         position: Callable[[str], Position],
         deliver: Deliver,
         terminator_bytes: int = 0,
+        trace: Trace | None = None,
     ):
         self.name = name
         self.model = model
@@ -107,6 +110,7 @@ class Channel:
         self.position = position
         self.deliver = deliver
         self.terminator_bytes = terminator_bytes
+        self.trace = trace
         self.stats = {
             f"{a}->{b}": DirectionStats() for a in self.nodes for b in self.nodes if a != b
         }
@@ -127,9 +131,7 @@ class Channel:
             if modem.fifo_bytes + size > self.model.tx_fifo_bytes:
                 for receiver in self.nodes:
                     if receiver != sender:
-                        direction = self.stats[f"{sender}->{receiver}"]
-                        direction.frames_sent += 1
-                        direction.lost[LossCause.OVERFLOW.value] += 1
+                        self._lost(sender, receiver, LossCause.OVERFLOW, count_sent=True)
                 return False
             modem.fifo.append((frame, now))
             modem.fifo_bytes += size
@@ -151,10 +153,21 @@ class Channel:
             for reception in modem.rx:
                 if reception.start < end and start < reception.end:
                     reception.collided = True
+        if self.trace is not None:
+            self.trace({"t": start, "event": "tx", "link": self.name, "from": sender,
+                        "bytes": len(frame) + self.terminator_bytes})  # fmt: skip
         for receiver in self.nodes:
             if receiver != sender:
                 self._propagate(sender, receiver, frame, requested, start, end)
         self.scheduler.at(end, lambda: self._tx_done(sender))
+
+    def _lost(self, sender: str, receiver: str, cause: LossCause, count_sent: bool = False) -> None:
+        direction = self.stats[f"{sender}->{receiver}"]
+        direction.frames_sent += count_sent
+        direction.lost[cause.value] += 1
+        if self.trace is not None:
+            self.trace({"t": self.scheduler.now, "event": "lost", "link": self.name,
+                        "from": sender, "to": receiver, "cause": cause.value})  # fmt: skip
 
     def _propagate(
         self, sender: str, receiver: str, frame: bytes, requested: float, start: float, end: float
@@ -164,7 +177,7 @@ class Channel:
         direction.tx_starts.append(start)
         distance = self.position(sender).distance_to(self.position(receiver))
         if not self.model.min_range_m <= distance <= self.model.max_range_m:
-            direction.lost[LossCause.RANGE.value] += 1
+            self._lost(sender, receiver, LossCause.RANGE)
             return
         delay = self.model.propagation_ms_per_m * distance / 1000
         reception = _Reception(sender, start + delay, end + delay)
@@ -208,14 +221,17 @@ class Channel:
     ) -> None:
         self._modems[receiver].rx.remove(reception)
         if reception.collided:
-            direction.lost[LossCause.COLLISION.value] += 1
+            self._lost(reception.sender, receiver, LossCause.COLLISION)
             return
         if received is not frame:
-            direction.lost[LossCause.BER.value] += 1
+            self._lost(reception.sender, receiver, LossCause.BER)
         else:
             direction.frames_received += 1
             direction.bytes_received += len(frame) + self.terminator_bytes
             direction.delays.append(self.scheduler.now - requested)
+            if self.trace is not None:
+                self.trace({"t": self.scheduler.now, "event": "rx", "link": self.name,
+                            "from": reception.sender, "to": receiver})  # fmt: skip
         self.deliver(receiver, reception.sender, received)
 
     def _tx_done(self, sender: str) -> None:

@@ -1,0 +1,97 @@
+"""The virtual-time simulator on the MERBOTS scenario: determinism, losses, orders, recovery."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.helpers import run_umci
+from umci import config
+from umci.errors import ConfigError
+from umci.simnet.world import SimOptions, simulate
+
+MERBOTS = config.load_packaged("merbots")
+
+
+def without_wall_time(report: dict[str, object]) -> dict[str, object]:
+    return {k: v for k, v in report.items() if k != "wall_seconds"}
+
+
+@pytest.fixture(scope="module")
+def mission() -> dict[str, object]:
+    """Five minutes of the scripted mission, default profile, BER 0."""
+    return simulate(MERBOTS, SimOptions(duration_s=300, seed=1))
+
+
+def test_same_seed_same_report() -> None:
+    a = simulate(MERBOTS, SimOptions(duration_s=120, seed=5, ber=0.0007))
+    b = simulate(MERBOTS, SimOptions(duration_s=120, seed=5, ber=0.0007))
+    c = simulate(MERBOTS, SimOptions(duration_s=120, seed=6, ber=0.0007))
+    assert json.dumps(without_wall_time(a)) == json.dumps(without_wall_time(b))
+    assert json.dumps(without_wall_time(a)) != json.dumps(without_wall_time(c))
+
+
+def test_report_schema(mission: dict[str, object]) -> None:
+    assert set(mission) >= {
+        "scenario", "profile", "seed", "sim_seconds", "wall_seconds",
+        "links", "images", "orders", "recovery",
+    }  # fmt: skip
+    links = mission["links"]
+    assert isinstance(links, dict)
+    assert set(links) == {"operator->bluerov", "bluerov->operator"}
+    for link in links.values():
+        assert set(link) >= {
+            "throughput_bps", "delay_ms_mean", "jitter_ms", "iat_ms_mean", "iat_ms_std",
+            "frames_sent", "frames_received", "lost",
+        }  # fmt: skip
+        assert set(link["lost"]) == {"ber", "collision", "range", "overflow"}
+
+
+def test_mission_orders_are_accepted_done_or_cancelled(mission: dict[str, object]) -> None:
+    orders = mission["orders"]["bluerov"]  # type: ignore[index]
+    assert orders["failed"] == 0
+    assert orders["cancelled"] == 1
+    assert orders["accepted"] >= 6
+    assert orders["done"] == orders["accepted"] - orders["cancelled"]
+    assert mission["images"]["bluerov"]["delivered"] > 10  # type: ignore[index]
+
+
+def test_driving_out_of_range_loses_the_link_and_recovery_brings_it_back(
+    mission: dict[str, object],
+) -> None:
+    recovery = mission["recovery"]["bluerov"]  # type: ignore[index]
+    assert recovery["losses"] >= 1
+    assert recovery["recovered"] == recovery["losses"]
+    assert 0 < recovery["time_lost_s"] / recovery["losses"] < 15
+    assert mission["links"]["operator->bluerov"]["lost"]["range"] > 0  # type: ignore[index]
+
+
+def test_bit_errors_are_counted_and_cost_throughput() -> None:
+    clean = simulate(MERBOTS, SimOptions(duration_s=120, seed=2, ber=0.0))
+    noisy = simulate(MERBOTS, SimOptions(duration_s=120, seed=2, ber=0.002))
+    up_clean, up_noisy = clean["links"]["bluerov->operator"], noisy["links"]["bluerov->operator"]
+    assert up_clean["lost"]["ber"] == 0
+    assert up_noisy["lost"]["ber"] > 10
+    assert up_noisy["throughput_bps"] < up_clean["throughput_bps"]
+
+
+def test_multi_hop_scenarios_are_refused_with_a_reason() -> None:
+    with pytest.raises(ConfigError, match="several hops"):
+        simulate(config.load_default(), SimOptions(duration_s=1))
+
+
+def test_umci_sim_command(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    trace = tmp_path / "trace.jsonl"
+    result = run_umci(
+        "sim", "--duration", "60", "--profile", "paper", "--json", "--trace", str(trace)
+    )
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["profile"] == "paper"
+    assert report["links"]["operator->bluerov"]["iat_ms_mean"] == pytest.approx(640, abs=1)
+    events = [json.loads(line) for line in trace.read_text().splitlines()]
+    assert {"tx", "rx"} <= {e["event"] for e in events}
+    text = run_umci("sim", "--duration", "30")
+    assert text.returncode == 0
+    assert "bluerov->operator" in text.stdout

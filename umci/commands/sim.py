@@ -1,0 +1,107 @@
+"""``umci sim``: run a scenario in virtual time and print what the links carried."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any, TextIO
+
+from umci import config
+from umci.stack.profile import PROFILES
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``umci sim``."""
+    parser = subparsers.add_parser(
+        "sim",
+        help="run a scenario in virtual time (fast, reproducible) and report",
+        description=(
+            "Run the operator, its ROVs, their modems, vehicles and cameras in one process "
+            "on a virtual clock: an hour of a 1.9 kbit/s link takes seconds, and the same "
+            "scenario and seed give the same report. The operator follows a script "
+            "(sticks, image settings, GoTo orders, a cancel, a drive out of range that "
+            "link-loss recovery must undo). Prints a summary, or one JSON object with "
+            "--json."
+        ),
+    )
+    parser.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        nargs="?",
+        type=Path,
+        help="scenario file (default: the built-in MERBOTS one, one ROV on an S100 link)",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=600.0, help="virtual seconds to run (600)"
+    )
+    parser.add_argument("--seed", type=int, default=1, help="random seed (1)")
+    parser.add_argument(
+        "--profile",
+        choices=sorted(PROFILES),
+        default="default",
+        help="paper: the original protocol (to reproduce the paper); default: UMCI's",
+    )
+    parser.add_argument(
+        "--ber",
+        type=float,
+        help="bit error rate for every link (e.g. 0.0007), instead of the scenario's",
+    )
+    parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    parser.add_argument(
+        "--trace", type=Path, metavar="FILE", help="write every event as a JSON line to FILE"
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the scenario, run it, print the report."""
+    from umci.simnet.world import SimOptions, simulate  # numba kernels load here, not at startup
+
+    scenario = (
+        config.load_scenario(args.scenario) if args.scenario else config.load_packaged("merbots")
+    )
+    trace_file: TextIO | None = args.trace.open("w") if args.trace else None
+    try:
+        trace = (lambda e: trace_file.write(json.dumps(e) + "\n")) if trace_file else None
+        report = simulate(
+            scenario,
+            SimOptions(
+                duration_s=args.duration,
+                seed=args.seed,
+                profile=args.profile,
+                ber=args.ber,
+                trace=trace,
+            ),
+        )
+    finally:
+        if trace_file is not None:
+            trace_file.close()
+    print(json.dumps(report) if args.json else summary(report))
+    return 0
+
+
+def summary(report: dict[str, Any]) -> str:
+    """The report as a few readable lines."""
+    lines = [
+        f"{report['scenario']} ({report['profile']} profile, seed {report['seed']}): "
+        f"{report['sim_seconds']:g} s simulated in {report['wall_seconds']:g} s, "
+        f"cycle {report['cycle_ms']:g} ms"
+    ]
+    for name, link in report["links"].items():
+        lost = ", ".join(f"{k} {v}" for k, v in link["lost"].items() if v) or "none lost"
+        lines.append(
+            f"  {name}: {link['throughput_bps'] / 1000:.2f} kbit/s, delay "
+            f"{link['delay_ms_mean']:.0f} ms (jitter {link['jitter_ms']:.1f}), IAT "
+            f"{link['iat_ms_mean']:.0f} ms (sd {link['iat_ms_std']:.0f}), "
+            f"{link['frames_received']}/{link['frames_sent']} frames, {lost}"
+        )
+    for name in report["images"]:
+        img, orders, rec = report["images"][name], report["orders"][name], report["recovery"][name]
+        lines.append(
+            f"  {name}: {img['delivered']} images ({img['goodput_bps']:.0f} bit/s), orders "
+            f"{orders['done']} done / {orders['accepted']} accepted / {orders['failed']} "
+            f"failed, link lost {rec['losses']}x ({rec['time_lost_s']:g} s), recovered "
+            f"{rec['recovered']}x"
+        )
+    return "\n".join(lines)

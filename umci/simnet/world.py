@@ -1,0 +1,466 @@
+"""A scenario run in virtual time: the operator, its ROVs, their links, vehicles and cameras.
+
+The nodes are the protocol core's sessions (:mod:`umci.stack.operator_session`,
+:mod:`umci.stack.rov_session`) driven by the scheduler's clock; frames cross
+:class:`umci.simnet.channel.Channel`; each ROV has a :class:`Vehicle` that its
+orders move and a :class:`SeabedCamera` whose views DEBT encodes with the current
+image settings. The operator follows a script (:class:`OperatorScript`): sticks
+over time, image settings, GoTo orders, a cancel, and a drive out of range that
+exercises link-loss recovery.
+
+This issue's world has one link, the operator's, with every ROV on it (the MERBOTS
+experiment); relays and several hops are the multi-robot issue's.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import random
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from umci.codecs import debt
+from umci.config import Node, Scenario
+from umci.errors import ConfigError, DecodeError
+from umci.simnet.camera import SeabedCamera
+from umci.simnet.channel import Channel, mean_std
+from umci.simnet.scheduler import Scheduler
+from umci.simnet.vehicle import Vehicle
+from umci.stack.frame import Frame, Framing, decode_frame, encode_frame
+from umci.stack.operator_session import (
+    ImageDelivered,
+    OperatorParams,
+    OperatorSession,
+    OrderState,
+    OrderUpdate,
+)
+from umci.stack.orders import GoTo, ImageSettings, KeepOrientation, Move, NavMode
+from umci.stack.profile import PROFILES, Profile
+from umci.stack.recovery import Position
+from umci.stack.rov_session import (
+    Backtrack,
+    CancelRunning,
+    Execute,
+    ImageWanted,
+    LinkLost,
+    LinkRestored,
+    RovParams,
+    RovSession,
+    Teleop,
+)
+
+VEHICLE_STEP_S = 0.1
+#: 10 trunks of 40 bytes: the MERBOTS GUI's packets setting converted to bytes.
+DEFAULT_IMAGE_BYTES = 398
+
+Trace = Callable[[dict[str, Any]], None]
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """How to run a scenario."""
+
+    duration_s: float
+    seed: int = 1
+    profile: str = "default"
+    #: Override every link's bit error rate (the paper's 0 and 0.07 % runs).
+    ber: float | None = None
+    trace: Trace | None = None
+
+
+def _position(node: Node) -> Position:
+    return Position(node.pose.north_m, node.pose.east_m, node.pose.down_m)
+
+
+class _Rov:
+    """One ROV: its session, vehicle and camera, and its modem on the link."""
+
+    def __init__(self, world: World, node: Node):
+        self.world = world
+        self.node = node
+        self.name = node.name
+        profile = world.profile
+        self.session = RovSession(
+            RovParams(
+                trunk_len=profile.trunk_len,
+                report_recovery=profile.report_recovery,
+                hold_interval_s=world.channel.airtime(profile.rov_frame_max())
+                + world.channel.model.intrinsic_delay_ms / 1000,
+            ),
+            world.scheduler.now,
+        )
+        self.vehicle = Vehicle(_position(node), node.pose.yaw_deg)
+        self.camera = SeabedCamera(seed=world.options.seed * 100 + node.address)
+        self.settings = ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
+        self.goto_running = False
+        self.backtracking = False
+        self.image_wanted = False
+        self.offered: dict[str, float] = {}
+        self._timer = world.scheduler.at(self.session.next_timer(), self._on_timer)
+        world.scheduler.after(VEHICLE_STEP_S, self._step)
+
+    def receive(self, frame: bytes) -> None:
+        now = self.world.scheduler.now
+        payload = self.world.payload(frame, self.node.address)
+        if payload is None:
+            return
+        reply = self.session.receive(payload, now)
+        if reply is not None:
+            self.world.channel.send(self.name, self.world.frame(reply, self.node.address, 0))
+        self._handle_events()
+        self._reschedule()
+
+    def _reschedule(self) -> None:
+        due = self.session.next_timer()
+        if due != self._timer.time:
+            self._timer.cancel()
+            self._timer = self.world.scheduler.at(due, self._on_timer)
+
+    def _on_timer(self) -> None:
+        for pdu in self.session.handle_timer(self.world.scheduler.now):
+            self.world.channel.send(self.name, self.world.frame(pdu, self.node.address, 0))
+        self._handle_events()
+        self._timer = self.world.scheduler.at(
+            max(self.session.next_timer(), self.world.scheduler.now + 1e-3), self._on_timer
+        )
+
+    def _step(self) -> None:
+        now = self.world.scheduler.now
+        self.vehicle.step(VEHICLE_STEP_S)
+        if self.goto_running and self.vehicle.arrived():
+            self.goto_running = False
+            self.vehicle.go_to(None)
+            self.session.order_finished()
+        self.session.update_vehicle(
+            now,
+            position=self.vehicle.position,
+            heading_deg=self.vehicle.heading_deg,
+            armed=True,
+            mode=NavMode.GUIDED if self.goto_running else NavMode.STABILIZE,
+        )
+        self._handle_events()
+        if self.image_wanted:
+            self._offer_image()
+        self.world.scheduler.after(VEHICLE_STEP_S, self._step)
+
+    def _handle_events(self) -> None:
+        for event in self.session.pop_events():
+            if isinstance(event, Teleop) and not (self.goto_running or self.backtracking):
+                self.vehicle.sticks = event.move
+            elif isinstance(event, Execute):
+                self._execute(event)
+            elif isinstance(event, CancelRunning):
+                self.goto_running = False
+                self.vehicle.go_to(None)
+            elif isinstance(event, ImageWanted):
+                self.image_wanted = True
+            elif isinstance(event, LinkLost):
+                self.backtracking = True
+                self.vehicle.sticks = Move()
+                self.world.log({"event": "link_lost", "rov": self.name})
+            elif isinstance(event, Backtrack):
+                self.vehicle.go_to(event.target or self.vehicle.position)
+            elif isinstance(event, LinkRestored):
+                self.backtracking = False
+                if not self.goto_running:
+                    self.vehicle.go_to(None)
+                self.world.log({"event": "link_restored", "rov": self.name})
+
+    def _execute(self, event: Execute) -> None:
+        order = event.order
+        if isinstance(order, GoTo):
+            self.goto_running = True
+            self.vehicle.go_to(Position(order.x_m, order.y_m, order.z_m))
+        elif isinstance(order, ImageSettings):
+            self.settings = order
+
+    def _offer_image(self) -> None:
+        settings = self.settings
+        budget = settings.size_bytes or DEFAULT_IMAGE_BYTES
+        x0, y0, x1, y1 = settings.roi
+        roi = [(x0, y0, x1, y1)] if settings.shift and x1 > x0 and y1 > y0 else None
+        view = self.camera.capture(self.vehicle.position)
+        image = debt.encode(view, budget, roi=roi, roi_shift=settings.shift if roi else 0)
+        if self.session.offer_image(image):
+            self.image_wanted = False
+            self.offered[hashlib.sha1(image).hexdigest()] = self.world.scheduler.now
+
+
+@dataclass
+class _RovRecord:
+    """What the operator side counts for one ROV."""
+
+    images: int = 0
+    image_bytes: int = 0
+    image_latency: list[float] = field(default_factory=list)
+    accepted: int = 0
+    done: int = 0
+    failed: int = 0
+    cancelled: int = 0
+    order_latency: list[float] = field(default_factory=list)
+
+
+class OperatorScript:
+    """What the simulated operator does with each ROV, by time.
+
+    Sticks sway on a slow sinusoid; image settings change twice (the second change
+    cancels the image in flight); a GoTo a few metres away and back; a heading hold;
+    a GoTo cancelled half way; and a drive straight out of range that the ROV's
+    recovery must undo. Each step is repeated every ``period_s``.
+    """
+
+    period_s = 300.0
+
+    def __init__(self, world: World):
+        self.world = world
+
+    def start(self, rov: Node, session: OperatorSession) -> None:
+        home = _position(rov)
+        t0 = self.world.scheduler.now
+
+        def at(offset: float, action: Callable[[], None]) -> None:
+            self.world.scheduler.at(t0 + offset, action)
+
+        now = lambda: self.world.scheduler.now  # noqa: E731
+        period = self.period_s
+        for start in _repeat(period, self.world.options.duration_s):
+            at(start + 5, lambda: session.submit(ImageSettings(size_bytes=398), now()))
+            at(
+                start + 30,
+                lambda: session.submit(GoTo(home.north_m + 2, home.east_m, home.down_m, 0), now()),
+            )
+            at(
+                start + 70,
+                lambda: session.submit(GoTo(home.north_m, home.east_m, home.down_m, 0), now()),
+            )
+            at(start + 110, lambda: session.submit(KeepOrientation(90), now()))
+            at(
+                start + 130,
+                lambda: session.submit(ImageSettings((100, 60, 220, 180), 3, True, 798), now()),
+            )
+            at(start + 150, lambda: self._goto_and_cancel(session, home))
+            at(start + 200, lambda: session.set_move(Move(x=127, mode=NavMode.STABILIZE)))
+            at(start + 212, lambda: session.set_move(Move(mode=NavMode.STABILIZE)))
+            at(
+                start + 260,
+                lambda: session.submit(GoTo(home.north_m, home.east_m, home.down_m, 0), now()),
+            )
+        self._sticks(session, t0)
+
+    def _goto_and_cancel(self, session: OperatorSession, home: Position) -> None:
+        now = self.world.scheduler.now
+        ticket = session.submit(GoTo(home.north_m + 4, home.east_m + 2, home.down_m, 0), now)
+        self.world.scheduler.after(4.0, lambda: session.cancel(ticket.id, self.world.scheduler.now))
+
+    def _sticks(self, session: OperatorSession, t0: float) -> None:
+        t = self.world.scheduler.now - t0
+        if not (200 <= t % self.period_s < 212):
+            session.set_move(
+                Move(y=round(40 * math.sin(2 * math.pi * t / 60)), mode=NavMode.STABILIZE)
+            )
+        self.world.scheduler.after(1.0, lambda: self._sticks(session, t0))
+
+
+def _repeat(period: float, duration: float) -> list[float]:
+    return [k * period for k in range(int(duration // period) + 1)]
+
+
+class World:
+    """Everything of one run."""
+
+    def __init__(self, scenario: Scenario, options: SimOptions):
+        if options.profile not in PROFILES:
+            raise ConfigError(f"unknown profile {options.profile!r}: {', '.join(PROFILES)}")
+        self.scenario = scenario
+        self.options = options
+        self.profile: Profile = PROFILES[options.profile]
+        self.scheduler = Scheduler()
+        operator = scenario.operator
+        links = scenario.links_of(operator.name)
+        if len(links) != 1 or any(scenario.hops(r.name) != 1 for r in scenario.rovs):
+            raise ConfigError(
+                f"{scenario.swarm}: this simulator runs one link from the operator to its "
+                "ROVs; relays and several hops come with the multi-robot issue"
+            )
+        link = links[0]
+        model = scenario.modem_of(link.name)
+        if options.ber is not None:
+            model = model.model_copy(update={"ber": options.ber})
+        if self.profile.framing is Framing.PAPER and len(scenario.rovs) != 1:
+            raise ConfigError("the paper profile's frames carry no address: one ROV only")
+        self.rovs: dict[str, _Rov] = {}
+        self.channel = Channel(
+            link.name,
+            model,
+            list(link.nodes),
+            scheduler=self.scheduler,
+            rng=random.Random(options.seed),
+            position=self._where,
+            deliver=self._deliver,
+            terminator_bytes=model.terminator_bytes,
+            trace=options.trace,
+        )
+        self.cycle_s = self.profile.cycle_s(model, model.terminator_bytes)
+        self.operator_name = operator.name
+        self.operator_position = _position(operator)
+        self.sessions = {
+            rov.name: OperatorSession(OperatorParams(trunk_len=self.profile.trunk_len))
+            for rov in scenario.rovs
+        }
+        self.records = {rov.name: _RovRecord() for rov in scenario.rovs}
+        self._submitted: dict[tuple[str, int], float] = {}
+        for node in scenario.rovs:
+            self.rovs[node.name] = _Rov(self, node)
+        script = OperatorScript(self)
+        for node in scenario.rovs:
+            script.start(node, self.sessions[node.name])
+        self._poll_order = [r.name for r in scenario.rovs]
+        self._turn = 0
+        self.scheduler.at(self.cycle_s, self._cycle)
+
+    # --- frames --------------------------------------------------------------------
+
+    def frame(self, pdu: bytes, src: int, dst: int) -> bytes:
+        if self.profile.framing is Framing.UMCI:
+            return encode_frame(Frame(pdu, src, dst), Framing.UMCI)
+        return encode_frame(Frame(pdu), self.profile.framing)
+
+    def payload(self, frame: bytes, address: int) -> bytes | None:
+        """The PDU of a frame addressed to ``address``; None for a bad or foreign frame."""
+        try:
+            decoded = decode_frame(frame, self.profile.framing)
+        except DecodeError:
+            return None
+        if decoded.dst is not None and decoded.dst not in (address, 15):
+            return None
+        return decoded.payload
+
+    def log(self, event: dict[str, Any]) -> None:
+        if self.options.trace is not None:
+            self.options.trace({"t": self.scheduler.now, **event})
+
+    # --- the operator --------------------------------------------------------------
+
+    def _where(self, name: str) -> Position:
+        return (
+            self.operator_position
+            if name == self.operator_name
+            else self.rovs[name].vehicle.position
+        )
+
+    def _cycle(self) -> None:
+        name = self._poll_order[self._turn % len(self._poll_order)]
+        self._turn += 1
+        now = self.scheduler.now
+        session = self.sessions[name]
+        pdu = session.next_pdu(now)
+        if pdu is not None:
+            address = self.scenario.node(name).address
+            self.channel.send(self.operator_name, self.frame(pdu, 0, address))
+        self._collect(name)
+        self.scheduler.after(self.cycle_s, self._cycle)
+
+    def _deliver(self, receiver: str, sender: str, frame: bytes) -> None:
+        if receiver != self.operator_name:
+            self.rovs[receiver].receive(frame)
+            return
+        payload = self.payload(frame, 0)
+        if payload is not None:
+            self.sessions[sender].receive(payload, self.scheduler.now)
+            self._collect(sender)
+
+    def _collect(self, name: str) -> None:
+        record = self.records[name]
+        for event in self.sessions[name].pop_events():
+            if isinstance(event, ImageDelivered):
+                record.images += 1
+                record.image_bytes += len(event.image)
+                offered = self.rovs[name].offered.pop(hashlib.sha1(event.image).hexdigest(), None)
+                if offered is not None:
+                    record.image_latency.append(event.time - offered)
+                self.log({"event": "image", "rov": name, "bytes": len(event.image)})
+            elif isinstance(event, OrderUpdate):
+                self._order(name, record, event)
+
+    def _order(self, name: str, record: _RovRecord, event: OrderUpdate) -> None:
+        key = (name, event.ticket)
+        if event.state is OrderState.QUEUED:
+            self._submitted[key] = event.time
+        elif event.state is OrderState.ACCEPTED:
+            record.accepted += 1
+        elif event.state is OrderState.DONE:
+            record.done += 1
+            record.order_latency.append(event.time - self._submitted.pop(key, event.time))
+        elif event.state is OrderState.FAILED:
+            record.failed += 1
+        elif event.state is OrderState.CANCELLED:
+            record.cancelled += 1
+        self.log({"event": "order", "rov": name, "ticket": event.ticket,
+                  "order": event.order.TYPE.label, "state": event.state.value,
+                  "reason": event.reason})  # fmt: skip
+
+    # --- running and reporting -------------------------------------------------------
+
+    def run(self) -> dict[str, Any]:
+        started = time.perf_counter()
+        self.scheduler.run(self.options.duration_s)
+        wall = time.perf_counter() - started
+        return self.report(wall)
+
+    def report(self, wall_seconds: float) -> dict[str, Any]:
+        duration = self.scheduler.now
+        links: dict[str, Any] = {}
+        for key, stats in self.channel.stats.items():
+            delay, jitter = mean_std(stats.delays)
+            gaps = [b - a for a, b in zip(stats.tx_starts, stats.tx_starts[1:], strict=False)]
+            iat, iat_std = mean_std(gaps)
+            links[key] = {
+                "throughput_bps": round(stats.bytes_received * 8 / duration, 2),
+                "delay_ms_mean": round(delay * 1000, 2),
+                "jitter_ms": round(jitter * 1000, 2),
+                "iat_ms_mean": round(iat * 1000, 2),
+                "iat_ms_std": round(iat_std * 1000, 2),
+                "frames_sent": stats.frames_sent,
+                "frames_received": stats.frames_received,
+                "lost": dict(stats.lost),
+            }
+        images, orders, recovery = {}, {}, {}
+        for name, record in self.records.items():
+            images[name] = {
+                "delivered": record.images,
+                "goodput_bps": round(record.image_bytes * 8 / duration, 2),
+                "latency_s_mean": round(mean_std(record.image_latency)[0], 3),
+            }
+            orders[name] = {
+                "accepted": record.accepted,
+                "done": record.done,
+                "latency_s_mean": round(mean_std(record.order_latency)[0], 3),
+                "failed": record.failed,
+                "cancelled": record.cancelled,
+            }
+            rec = self.rovs[name].session.recovery
+            recovery[name] = {
+                "losses": rec.losses,
+                "recovered": rec.recovered,
+                "time_lost_s": round(rec.time_lost_s, 2),
+            }
+        return {
+            "scenario": self.scenario.swarm,
+            "profile": self.profile.name,
+            "seed": self.options.seed,
+            "sim_seconds": round(duration, 3),
+            "wall_seconds": round(wall_seconds, 3),
+            "cycle_ms": round(self.cycle_s * 1000, 2),
+            "links": links,
+            "images": images,
+            "orders": orders,
+            "recovery": recovery,
+        }
+
+
+def simulate(scenario: Scenario, options: SimOptions) -> dict[str, Any]:
+    """Run ``scenario`` for ``options.duration_s`` of virtual time; return the report."""
+    return World(scenario, options).run()

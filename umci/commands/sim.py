@@ -47,6 +47,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         type=float,
         help="bit error rate for every link (e.g. 0.0007), instead of the scenario's",
     )
+    parser.add_argument(
+        "--script",
+        choices=["mission", "teleop"],
+        default="mission",
+        help="mission: orders, images and a drive out of range; teleop: sticks and images "
+        "only (the conditions of the paper's Table 4)",
+    )
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     parser.add_argument(
         "--trace", type=Path, metavar="FILE", help="write every event as a JSON line to FILE"
@@ -72,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
                 profile=args.profile,
                 ber=args.ber,
                 trace=trace,
+                script=args.script,
             ),
         )
     finally:

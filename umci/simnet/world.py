@@ -57,6 +57,7 @@ VEHICLE_STEP_S = 0.1
 DEFAULT_IMAGE_BYTES = 398
 
 Trace = Callable[[dict[str, Any]], None]
+SCRIPTS = ("mission", "teleop")
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,9 @@ class SimOptions:
     #: Override every link's bit error rate (the paper's 0 and 0.07 % runs).
     ber: float | None = None
     trace: Trace | None = None
+    #: ``mission``: the full operator script; ``teleop``: sticks and images only, the
+    #: conditions of the paper's Table 4 (no orders, nobody leaves the link's range).
+    script: str = "mission"
 
 
 def _position(node: Node) -> Position:
@@ -225,6 +229,10 @@ class OperatorScript:
             self.world.scheduler.at(t0 + offset, action)
 
         now = lambda: self.world.scheduler.now  # noqa: E731
+        self._sticks(session, t0)
+        if self.world.options.script == "teleop":
+            at(1, lambda: session.submit(ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES), now()))
+            return
         period = self.period_s
         for start in _repeat(period, self.world.options.duration_s):
             at(start + 5, lambda: session.submit(ImageSettings(size_bytes=398), now()))
@@ -256,11 +264,12 @@ class OperatorScript:
         self.world.scheduler.after(4.0, lambda: session.cancel(ticket.id, self.world.scheduler.now))
 
     def _sticks(self, session: OperatorSession, t0: float) -> None:
+        """Sway back and forth (a cosine, so the ROV swings about where it started)."""
         t = self.world.scheduler.now - t0
-        if not (200 <= t % self.period_s < 212):
-            session.set_move(
-                Move(y=round(40 * math.sin(2 * math.pi * t / 60)), mode=NavMode.STABILIZE)
-            )
+        driving_out = self.world.options.script == "mission" and 200 <= t % self.period_s < 212
+        if not driving_out:
+            sway = round(40 * math.cos(2 * math.pi * t / 60))
+            session.set_move(Move(y=sway, mode=NavMode.STABILIZE))
         self.world.scheduler.after(1.0, lambda: self._sticks(session, t0))
 
 
@@ -274,6 +283,8 @@ class World:
     def __init__(self, scenario: Scenario, options: SimOptions):
         if options.profile not in PROFILES:
             raise ConfigError(f"unknown profile {options.profile!r}: {', '.join(PROFILES)}")
+        if options.script not in SCRIPTS:
+            raise ConfigError(f"unknown script {options.script!r}: {', '.join(SCRIPTS)}")
         self.scenario = scenario
         self.options = options
         self.profile: Profile = PROFILES[options.profile]

@@ -10,9 +10,14 @@
 # Every Zenoh key of this run starts with umci/merbots/.
 swarm: merbots
 
-# Only the built-in s100 is used, so nothing to declare. Entries here change
-# built-in modems or define variants (`base: s100`).
-modems: {}
+# The built-in s100 with its jitter fitted to the paper's Table 4. The simulator
+# draws each frame's modem latency jitter from a normal distribution; the table's
+# delay jitters (10 ms operator->ROV, 12.8 ms ROV->operator) bracket 11.3 ms, which
+# puts both within 15 %. (Its ROV inter-arrival spread, 16 ms, would need 8 ms:
+# with independent jitter at both modems that spread is 2 x the per-modem jitter,
+# so no single value fits all three; docs/simulator.md shows the arithmetic.)
+modems:
+  s100: {jitter_ms: 11.3}
 
 nodes:
   - name: operator

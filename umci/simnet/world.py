@@ -44,7 +44,6 @@ from umci.stack.rov_session import (
     Backtrack,
     CancelRunning,
     Execute,
-    ImageWanted,
     LinkLost,
     LinkRestored,
     RovParams,
@@ -101,7 +100,6 @@ class _Rov:
         self.settings = ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
         self.goto_running = False
         self.backtracking = False
-        self.image_wanted = False
         self.offered: dict[str, float] = {}
         self._timer = world.scheduler.at(self.session.next_timer(), self._on_timer)
         world.scheduler.after(VEHICLE_STEP_S, self._step)
@@ -146,7 +144,7 @@ class _Rov:
             mode=NavMode.GUIDED if self.goto_running else NavMode.STABILIZE,
         )
         self._handle_events()
-        if self.image_wanted:
+        if self.session.wants_image:
             self._offer_image()
         self.world.scheduler.after(VEHICLE_STEP_S, self._step)
 
@@ -159,8 +157,6 @@ class _Rov:
             elif isinstance(event, CancelRunning):
                 self.goto_running = False
                 self.vehicle.go_to(None)
-            elif isinstance(event, ImageWanted):
-                self.image_wanted = True
             elif isinstance(event, LinkLost):
                 self.backtracking = True
                 self.vehicle.sticks = Move()
@@ -189,7 +185,6 @@ class _Rov:
         view = self.camera.capture(self.vehicle.position)
         image = debt.encode(view, budget, roi=roi, roi_shift=settings.shift if roi else 0)
         if self.session.offer_image(image):
-            self.image_wanted = False
             self.offered[hashlib.sha1(image).hexdigest()] = self.world.scheduler.now
 
 

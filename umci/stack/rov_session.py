@@ -113,7 +113,10 @@ class RovSession:
         self.duplicates = 0
         self._events: list[RovEvent] = [ImageWanted()]
         self._running: Order | None = None
+        # The image in flight, and the next one ready behind it, so that the reply to the
+        # PDU that closes an image already carries the next one's first trunk.
         self._trunks: list[bytes] | None = None
+        self._queued: list[bytes] | None = None
         self._cancel_pending = False
         self._last_eisn: int | None = None
         self._recovered_until = -1.0
@@ -156,18 +159,33 @@ class RovSession:
         self._running = None
         self.status = replace(self.status, ready=True)
 
+    @property
+    def wants_image(self) -> bool:
+        """A slot is free for :meth:`offer_image` (the one in flight or the one behind it)."""
+        return not self._cancel_pending and (self._trunks is None or self._queued is None)
+
     def offer_image(self, image: bytes) -> bool:
-        """Load an encoded image for transfer; False while one is in flight or cancelling."""
-        if self._trunks is not None or self._cancel_pending:
+        """Load an encoded image for transfer; False when both slots are full or cancelling."""
+        if not self.wants_image:
             return False
-        self._trunks = split_trunks(make_image_object(image), self.params.trunk_len)
+        trunks = split_trunks(make_image_object(image), self.params.trunk_len)
+        if self._trunks is None:
+            self._trunks = trunks
+        else:
+            self._queued = trunks
         return True
 
     def cancel_image(self) -> None:
-        """Drop the image in flight and tell the operator (CI) until it acknowledges (IC)."""
+        """Drop the images in flight and queued (made with old settings) and tell the operator
+        (CI) until it acknowledges (IC)."""
         if self._trunks is not None:
-            self._trunks = None
             self._cancel_pending = True
+        self._trunks = self._queued = None
+
+    def _next_image(self) -> None:
+        """The image in flight is finished with: the queued one takes its place."""
+        self._trunks, self._queued = self._queued, None
+        self._events.append(ImageWanted())
 
     # --- the link ---------------------------------------------------------------------
 
@@ -231,9 +249,8 @@ class RovSession:
             self._events.append(ImageWanted())
             return
         if self._last_eisn is not None and pdu.eisn != self._last_eisn and not self._cancel_pending:
-            # The operator finished (or gave up on) the image: free the slot.
-            self._trunks = None
-            self._events.append(ImageWanted())
+            # The operator finished (or gave up on) the image: on to the next one.
+            self._next_image()
         self._last_eisn = pdu.eisn
 
     def _orders_from(self, pdu: OperatorPdu, now: float) -> None:
@@ -294,19 +311,17 @@ class RovSession:
         )
         self._hold_trunk += 1
         if self._hold_trunk == len(trunks):
-            self._trunks = None
             self._hold_trunk = 0
             self._hold_isn ^= 1
-            self._events.append(ImageWanted())
+            self._next_image()
         return pdu
 
     def _end_hold(self) -> None:
         self._hold_until = None
         self._running = None
-        self._trunks = None
         self._hold_trunk = 0
         self.status = replace(self.status, ready=True)
-        self._events.append(ImageWanted())
+        self._next_image()  # the operator starts afresh: drop the half-streamed image
 
     def _reply(self, pdu: OperatorPdu) -> RovPdu:
         trunks = self._trunks

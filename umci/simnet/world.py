@@ -8,8 +8,8 @@ image settings. The operator follows a script (:class:`OperatorScript`): sticks
 over time, image settings, GoTo orders, a cancel, and a drive out of range that
 exercises link-loss recovery.
 
-This issue's world has one link, the operator's, with every ROV on it (the MERBOTS
-experiment); relays and several hops are the multi-robot issue's.
+For now the world has one link, the operator's, with every ROV on it (the MERBOTS
+experiment); relays and several hops come with the multi-robot issue.
 """
 
 from __future__ import annotations
@@ -223,7 +223,9 @@ class OperatorScript:
         def at(offset: float, action: Callable[[], None]) -> None:
             self.world.scheduler.at(t0 + offset, action)
 
-        now = lambda: self.world.scheduler.now  # noqa: E731
+        def now() -> float:
+            return self.world.scheduler.now
+
         self._sticks(session, t0)
         if self.world.options.script == "teleop":
             at(1, lambda: session.submit(ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES), now()))

@@ -96,6 +96,9 @@ def test_bit_errors_corrupt_frames_so_their_crc_fails() -> None:
     for f in bad:  # each is rejected by the receiver's frame decoder
         with pytest.raises(DecodeError):
             decode_frame(f, Framing.PAPER)
+    # i.i.d. errors: 240 bits at 1 % carry two or more errors in most hit frames.
+    flips = [sum(bin(a ^ b).count("1") for a, b in zip(f, frame(30), strict=True)) for f in bad]
+    assert sum(n >= 2 for n in flips) > len(flips) / 2
 
 
 def test_overlapping_receptions_collide_and_half_duplex_blocks() -> None:

@@ -272,3 +272,21 @@ def test_breadcrumbs_are_popped_when_reached(tolerance: float) -> None:
     assert rec.heard_operator(15.0)
     assert rec.time_lost_s == pytest.approx(2.0)
     assert rec.update(16.0, Position(4.0, 0.0, 0.0)) is None
+
+
+def test_pipelined_poll_sends_new_trunks_while_the_operator_has_not_seen_the_last() -> None:
+    rov = RovSession(RovParams(trunk_len=40, pipelined=True), 0.0)
+    rov.offer_image(bytes(range(200)))  # 6 trunks with the CRC
+    from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
+    from umci.stack.rov_pdu import decode_rov_pdu
+
+    def reply(rit: int) -> int:
+        data = rov.receive(encode_operator_pdu(OperatorPdu(rit=rit)), 1.0)
+        assert data is not None
+        return decode_rov_pdu(data).itsn
+
+    # The operator's RIT lags one reply: it asks again for the trunk just sent.
+    assert [reply(0), reply(0), reply(1), reply(2)] == [0, 1, 2, 3]
+    # A real loss: trunk 1 is asked for while 3 was the last sent: it is sent again,
+    # and the repeat request that follows (not seen yet) moves on to new trunks.
+    assert [reply(1), reply(1), reply(5)] == [1, 4, 5]

@@ -113,3 +113,22 @@ def test_dcmac_sync_and_rts_vectors() -> None:
     rts = DcMacFrame(DcMacType.RTS, src=1, dst=0, size_bytes=58)
     assert encode_dcmac(rts) == h("55 10 01 00 1D EF 0B")
     assert inspect_dcmac(h("55 10 01 00 1D EF 0B")) == (rts, True)
+
+
+def test_single_bit_errors_are_repaired_and_double_ones_are_not() -> None:
+    import random
+
+    from umci.stack.frame import repair_single_bit
+
+    rng = random.Random(3)
+    for _ in range(200):
+        frame = encode_frame(Frame(rng.randbytes(rng.randint(0, 120)), src=0, dst=5))
+        bit = rng.randrange(8 * len(frame))
+        broken = bytearray(frame)
+        broken[bit // 8] ^= 0x80 >> (bit % 8)
+        assert repair_single_bit(bytes(broken)) == frame
+        two = bytearray(frame)
+        for b in rng.sample(range(8 * len(frame)), 2):
+            two[b // 8] ^= 0x80 >> (b % 8)
+        # CRC-16/XMODEM's Hamming distance 4: two errors are detected, never "repaired".
+        assert repair_single_bit(bytes(two)) is None

@@ -203,12 +203,30 @@ class Channel:
         if ber <= 0 or self.rng.random() >= 1 - (1 - ber) ** bits:
             return frame
         data = bytearray(frame)
-        # At least one error (that is the draw above); more are rare at realistic BERs.
-        flips = 1 + sum(self.rng.random() < ber for _ in range(bits - 1)) if ber > 1e-3 else 1
-        for _ in range(flips):
-            bit = self.rng.randrange(bits)
-            data[bit // 8] ^= 1 << (bit % 8)
+        for bit in self._error_positions(bits, ber):
+            data[bit // 8] ^= 0x80 >> (bit % 8)
         return bytes(data)
+
+    def _error_positions(self, bits: int, ber: float) -> list[int]:
+        """Positions of i.i.d. bit errors, given that there is at least one.
+
+        The first error is drawn from the geometric law cut at the frame's end (the
+        condition), the others by geometric gaps after it: exactly the i.i.d. model,
+        with two or more errors as often as they happen (26 % of hit 100-byte frames
+        at a BER of 7e-4), which matters to a receiver that repairs single errors.
+        """
+        if ber >= 1:
+            return list(range(bits))
+        log_keep = math.log1p(-ber)
+        hit = -math.expm1(bits * log_keep)  # P(at least one error)
+        first = int(math.log1p(-self.rng.random() * hit) / log_keep)
+        positions = [min(first, bits - 1)]
+        while True:
+            gap = int(math.log(1.0 - self.rng.random()) / log_keep)
+            nxt = positions[-1] + 1 + gap
+            if nxt >= bits:
+                return positions
+            positions.append(nxt)
 
     def _rx_done(
         self,

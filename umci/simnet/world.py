@@ -29,7 +29,7 @@ from umci.simnet.camera import SeabedCamera
 from umci.simnet.channel import Channel, mean_std
 from umci.simnet.scheduler import Scheduler
 from umci.simnet.vehicle import Vehicle
-from umci.stack.frame import Frame, Framing, decode_frame, encode_frame
+from umci.stack.frame import Frame, Framing, decode_frame, encode_frame, repair_single_bit
 from umci.stack.operator_session import (
     ImageDelivered,
     OperatorParams,
@@ -88,10 +88,11 @@ class _Rov:
         profile = world.profile
         self.session = RovSession(
             RovParams(
-                trunk_len=profile.trunk_len,
+                trunk_len=world.trunk_len,
                 report_recovery=profile.report_recovery,
-                hold_interval_s=world.channel.airtime(profile.rov_frame_max())
+                hold_interval_s=world.channel.airtime(profile.rov_frame_max(world.trunk_len))
                 + world.channel.model.intrinsic_delay_ms / 1000,
+                pipelined=profile.pipelined,
             ),
             world.scheduler.now,
         )
@@ -311,14 +312,16 @@ class World:
             terminator_bytes=model.terminator_bytes,
             trace=options.trace,
         )
-        self.cycle_s = self.profile.cycle_s(model, model.terminator_bytes)
+        self.cycle_s = self.profile.cycle_s(model)
+        self.trunk_len = self.profile.trunk(model)
         self.operator_name = operator.name
         self.operator_position = _position(operator)
         self.sessions = {
-            rov.name: OperatorSession(OperatorParams(trunk_len=self.profile.trunk_len))
+            rov.name: OperatorSession(OperatorParams(trunk_len=self.trunk_len))
             for rov in scenario.rovs
         }
         self.records = {rov.name: _RovRecord() for rov in scenario.rovs}
+        self.repaired = 0
         self._submitted: dict[tuple[str, int], float] = {}
         for node in scenario.rovs:
             self.rovs[node.name] = _Rov(self, node)
@@ -341,7 +344,11 @@ class World:
         try:
             decoded = decode_frame(frame, self.profile.framing)
         except DecodeError:
-            return None
+            repaired = repair_single_bit(frame, self.profile.framing)
+            if not self.profile.repair_single_bit or repaired is None:
+                return None
+            decoded = decode_frame(repaired, self.profile.framing)
+            self.repaired += 1
         if decoded.dst is not None and decoded.dst not in (address, 15):
             return None
         return decoded.payload
@@ -462,6 +469,8 @@ class World:
             "sim_seconds": round(duration, 3),
             "wall_seconds": round(wall_seconds, 3),
             "cycle_ms": round(self.cycle_s * 1000, 2),
+            "trunk_bytes": self.trunk_len,
+            "frames_repaired": self.repaired,
             "links": links,
             "images": images,
             "orders": orders,

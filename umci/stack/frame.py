@@ -21,7 +21,9 @@ is the operator, 1..14 are ROVs, 15 is broadcast.
 
 from __future__ import annotations
 
+import binascii
 import enum
+import functools
 from dataclasses import dataclass
 
 from umci.errors import DecodeError, EncodeError
@@ -162,3 +164,47 @@ def decode_frame(data: bytes, framing: Framing | str = Framing.UMCI) -> Frame:
     if not crc_ok:
         raise DecodeError("checksum does not match", field="crc", offset=len(data) - CRC_SIZE)
     return frame
+
+
+@functools.lru_cache(maxsize=64)
+def _single_bit_syndromes(size: int) -> dict[int, int]:
+    """CRC residue of a one-bit error at each bit of a ``size``-byte CRC-covered block."""
+    table: dict[int, int] = {}
+    block = bytearray(size)
+    for bit in range(8 * size):
+        block[bit // 8] = 0x80 >> (bit % 8)
+        table.setdefault(binascii.crc_hqx(block, 0), bit)
+        block[bit // 8] = 0
+    return table
+
+
+def repair_single_bit(data: bytes, framing: Framing | str = Framing.UMCI) -> bytes | None:
+    """The frame with one flipped bit put back, or None when no single flip explains it.
+
+    CRC-16/XMODEM keeps a Hamming distance of 4 up to 4 KB, so any single-bit error
+    in a frame of UMCI's size has its own syndrome: the receiver can correct it
+    instead of dropping the frame (at a BER of 7e-4 that turns a 56 % chance of a
+    100-byte frame arriving into 89 %). Two errors are still detected; three can be
+    miscorrected with probability about (bits / 65536), which the image CRC and the
+    status's bounds checks backstop. The default profile uses it; the paper's did not.
+    """
+    fmt = FORMATS[Framing(framing)]
+    data = bytes(data)
+    if len(data) < fmt.overhead:
+        return None
+    if not data.startswith(fmt.preamble):
+        fixed = fmt.preamble + data[len(fmt.preamble) :]
+        flipped = sum(bin(a ^ b).count("1") for a, b in zip(data, fixed, strict=False))
+        return fixed if flipped == 1 and crc16_ok(fixed[fmt.crc_from :]) else None
+    covered = data[fmt.crc_from :]
+    bit = _single_bit_syndromes(len(covered)).get(binascii.crc_hqx(covered, 0))
+    if bit is None:
+        return None
+    block = bytearray(covered)
+    block[bit // 8] ^= 0x80 >> (bit % 8)
+    repaired = data[: fmt.crc_from] + bytes(block)
+    try:
+        inspect_frame(repaired, framing)
+    except DecodeError:
+        return None
+    return repaired

@@ -6,13 +6,23 @@ and every improvement measured against it in the same simulator: the original
 cycle that gives the paper's 640 ms between operator PDUs.
 
 ``default`` puts the 4-bit addresses on the wire (the ``umci`` framing) and sizes
-the cycle from the link model instead of a constant: both frames' airtime, the
-intrinsic delay of each modem, the propagation over the link's range and a guard of
-a few jitter deviations. What else it changes is written in ``docs/protocol.md``.
+everything from the link model instead of constants:
+
+* the poll is pipelined: the operator hands its next PDU to its modem while the
+  ROV's reply is still on the air, so the operator modem's intrinsic delay overlaps
+  that airtime; a cycle is both frames' airtime, the ROV modem's intrinsic delay,
+  the propagation both ways and a guard of a few jitter deviations;
+* the trunk is the largest that keeps that cycle within the paper's 640 ms (so the
+  operator's orders still reach the ROV at least as often);
+* a frame with a single wrong bit is repaired from its CRC's syndrome instead of
+  dropped (:func:`umci.stack.frame.repair_single_bit`).
+
+``docs/protocol.md`` says what each lever buys.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from umci.config import ModemModel
@@ -20,6 +30,7 @@ from umci.stack.frame import Framing, frame_format
 from umci.stack.operator_pdu import HEADER_SIZE as OPERATOR_HEADER
 from umci.stack.orders import ORDER_CLASSES
 from umci.stack.rov_pdu import HEADER_SIZE as ROV_HEADER
+from umci.stack.rov_pdu import MAX_TRUNK
 
 
 @dataclass(frozen=True)
@@ -28,37 +39,68 @@ class Profile:
 
     name: str
     framing: Framing
-    trunk_len: int
+    #: Trunk length in bytes, or None for the largest that fits ``target_cycle_s``.
+    trunk_len: int | None
     #: The operator's cycle in seconds, or None to size it from the link model.
     fixed_cycle_s: float | None
-    #: Guard of the computed cycle, in jitter standard deviations.
+    #: The longest cycle a computed one may take (the paper's, so orders are no rarer).
+    target_cycle_s: float = 0.640
+    #: Guard of the computed cycle, in jitter standard deviations (see _fixed_part_s).
     guard_sigmas: float = 3.0
     #: Whether the ROV reports link-loss recovery in its replies.
     report_recovery: bool = True
+    #: Whether the operator polls before the ROV's reply has arrived (see the module).
+    pipelined: bool = False
+    #: Whether receivers repair single-bit errors from the CRC syndrome.
+    repair_single_bit: bool = False
 
     def operator_frame_max(self) -> int:
         """Bytes of the largest operator frame (a GoTo or image-settings order)."""
         body = max(cls.LAYOUT.size for cls in ORDER_CLASSES.values())
         return frame_format(self.framing).size(OPERATOR_HEADER + body)
 
-    def rov_frame_max(self) -> int:
+    def rov_frame_max(self, trunk_len: int) -> int:
         """Bytes of a ROV frame carrying a full trunk."""
-        return frame_format(self.framing).size(ROV_HEADER + self.trunk_len)
+        return frame_format(self.framing).size(ROV_HEADER + trunk_len)
 
-    def cycle_s(self, model: ModemModel, terminator_bytes: int = 0) -> float:
+    def _fixed_part_s(self, model: ModemModel) -> float:
+        """The cycle's time that does not depend on the frames' sizes.
+
+        The guard covers the jitter of the modem latencies between two polls. It is
+        sized for the largest operator frame, so the usual, shorter Move frames leave
+        a few more milliseconds of slack.
+        """
+        modems = 1 if self.pipelined else 2
+        latency = modems * model.intrinsic_delay_ms
+        latency += 2 * model.propagation_ms_per_m * model.max_range_m
+        guard = self.guard_sigmas * model.jitter_ms * math.sqrt(2)
+        return (latency + guard) / 1000
+
+    def trunk(self, model: ModemModel) -> int:
+        """The trunk length on a link of ``model``."""
+        if self.trunk_len is not None:
+            return self.trunk_len
+        seconds = self.target_cycle_s - self._fixed_part_s(model)
+        budget = int(seconds * model.bit_rate_bps / 8) - 2 * model.terminator_bytes
+        budget -= self.operator_frame_max() + self.rov_frame_max(0)
+        return max(1, min(MAX_TRUNK, budget))
+
+    def cycle_s(self, model: ModemModel) -> float:
         """Seconds between two operator PDUs on a link of ``model``."""
         if self.fixed_cycle_s is not None:
             return self.fixed_cycle_s
-        airtime = (
-            (self.operator_frame_max() + self.rov_frame_max() + 2 * terminator_bytes)
-            * 8
-            / model.bit_rate_bps
-        )
-        latency = 2 * (model.intrinsic_delay_ms + model.propagation_ms_per_m * model.max_range_m)
-        guard = self.guard_sigmas * model.jitter_ms * 2**0.5
-        return airtime + (latency + guard) / 1000
+        frames = self.operator_frame_max() + self.rov_frame_max(self.trunk(model))
+        airtime = (frames + 2 * model.terminator_bytes) * 8 / model.bit_rate_bps
+        return airtime + self._fixed_part_s(model)
 
 
 PAPER = Profile("paper", Framing.PAPER, trunk_len=40, fixed_cycle_s=0.640, report_recovery=False)
-DEFAULT = Profile("default", Framing.UMCI, trunk_len=40, fixed_cycle_s=None)
+DEFAULT = Profile(
+    "default",
+    Framing.UMCI,
+    trunk_len=None,
+    fixed_cycle_s=None,
+    pipelined=True,
+    repair_single_bit=True,
+)
 PROFILES = {p.name: p for p in (PAPER, DEFAULT)}

@@ -99,6 +99,9 @@ class RovParams:
     #: Time between two PDUs of the hold-channel stream: the link's airtime per frame
     #: (the original paced at 1850 bit/s: 57 bytes every 0.25 s).
     hold_interval_s: float = 0.25
+    #: The operator polls before it has seen the previous reply (pipelined poll), so a
+    #: request for the trunk just sent means "not seen yet", not "lost": send new ones.
+    pipelined: bool = False
 
 
 class RovSession:
@@ -124,6 +127,8 @@ class RovSession:
         self._hold_next = 0.0
         self._hold_trunk = 0
         self._hold_isn = 0
+        self._last_sent = -1
+        self._highest_sent = -1
 
     # --- inputs from the vehicle and the camera ------------------------------------
 
@@ -185,6 +190,7 @@ class RovSession:
     def _next_image(self) -> None:
         """The image in flight is finished with: the queued one takes its place."""
         self._trunks, self._queued = self._queued, None
+        self._last_sent = self._highest_sent = -1
         self._events.append(ImageWanted())
 
     # --- the link ---------------------------------------------------------------------
@@ -328,6 +334,10 @@ class RovSession:
         if trunks is None:
             return RovPdu(self.status, ci=self._cancel_pending)
         k = min(pdu.rit, len(trunks) - 1)
+        if self.params.pipelined and k == self._last_sent and self._highest_sent + 1 < len(trunks):
+            k = self._highest_sent + 1
+        self._last_sent = k
+        self._highest_sent = max(self._highest_sent, k)
         return RovPdu(
             self.status,
             ft=k == 0,

@@ -290,3 +290,26 @@ def test_pipelined_poll_sends_new_trunks_while_the_operator_has_not_seen_the_las
     # A real loss: trunk 1 is asked for while 3 was the last sent: it is sent again,
     # and the repeat request that follows (not seen yet) moves on to new trunks.
     assert [reply(1), reply(1), reply(5)] == [1, 4, 5]
+
+
+def test_pipelined_poll_sends_the_queued_image_ahead_and_still_repairs_a_loss() -> None:
+    from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
+    from umci.stack.rov_pdu import decode_rov_pdu
+
+    rov = RovSession(RovParams(trunk_len=40, pipelined=True), 0.0)
+    rov.offer_image(bytes(78))  # 2 trunks
+    rov.offer_image(bytes([7]) * 118)  # queued: 3 trunks
+
+    def reply(rit: int, eisn: int) -> tuple[int, int, int]:
+        data = rov.receive(encode_operator_pdu(OperatorPdu(rit=rit, eisn=eisn)), 1.0)
+        assert data is not None
+        pdu = decode_rov_pdu(data)
+        return pdu.isn, pdu.itsn, pdu.trunk[0]
+
+    assert reply(0, 0) == (0, 0, 0)
+    assert reply(0, 0) == (0, 1, 0)  # RIT lags: trunk 1 next
+    assert reply(1, 0) == (1, 0, 7)  # all sent: the queued image goes ahead, next ISN
+    assert reply(1, 0) == (0, 1, 0)  # trunk 1 was lost after all: sent again
+    # The operator closes the first image (EISN toggles): the queued one carries on.
+    assert reply(0, 1) == (1, 1, 7)
+    assert reply(1, 1) == (1, 2, 7)

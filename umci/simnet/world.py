@@ -180,7 +180,7 @@ class _Rov:
 
     def _offer_image(self) -> None:
         settings = self.settings
-        budget = settings.size_bytes or DEFAULT_IMAGE_BYTES
+        budget = self.session.image_budget(settings.size_bytes or DEFAULT_IMAGE_BYTES)
         x0, y0, x1, y1 = settings.roi
         roi = [(x0, y0, x1, y1)] if settings.shift and x1 > x0 and y1 > y0 else None
         view = self.camera.capture(self.vehicle.position)

@@ -20,7 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from umci.errors import DecodeError
-from umci.stack.image import make_image_object, split_trunks
+from umci.stack.crc import CRC_SIZE
+from umci.stack.image import MAX_TRUNKS, make_image_object, split_trunks
 from umci.stack.operator_pdu import OperatorPdu, decode_operator_pdu
 from umci.stack.orders import (
     DisableKeepOrientation,
@@ -85,6 +86,9 @@ class Backtrack:
     target: Position | None
 
 
+#: ``_last_sent`` after a reply that carried a trunk of the queued image.
+ANTICIPATED = -2
+
 RovEvent = Teleop | Execute | CancelRunning | ImageWanted | LinkLost | LinkRestored | Backtrack
 
 
@@ -127,8 +131,13 @@ class RovSession:
         self._hold_next = 0.0
         self._hold_trunk = 0
         self._hold_isn = 0
+        # Pipelined poll bookkeeping: the trunk sent in the last reply (ANTICIPATED when
+        # it was one of the queued image's), the highest sent, and the same for the
+        # queued image's trunks sent ahead.
         self._last_sent = -1
         self._highest_sent = -1
+        self._queued_last = -1
+        self._queued_highest = -1
 
     # --- inputs from the vehicle and the camera ------------------------------------
 
@@ -164,6 +173,16 @@ class RovSession:
         self._running = None
         self.status = replace(self.status, ready=True)
 
+    def image_budget(self, requested: int) -> int:
+        """Bytes to encode an image in, for a requested size: whole trunks, less the CRC.
+
+        The operator asks for a size; the transfer moves whole trunks, so the image is
+        made to fill its last one (the MERBOTS GUI asked for n packets: 40 n - 2 bytes),
+        within the 64 trunks an image may take.
+        """
+        trunks = min(-(-(requested + CRC_SIZE) // self.params.trunk_len), MAX_TRUNKS)
+        return max(trunks, 1) * self.params.trunk_len - CRC_SIZE
+
     @property
     def wants_image(self) -> bool:
         """A slot is free for :meth:`offer_image` (the one in flight or the one behind it)."""
@@ -190,7 +209,8 @@ class RovSession:
     def _next_image(self) -> None:
         """The image in flight is finished with: the queued one takes its place."""
         self._trunks, self._queued = self._queued, None
-        self._last_sent = self._highest_sent = -1
+        self._last_sent, self._highest_sent = self._queued_last, self._queued_highest
+        self._queued_last = self._queued_highest = -1
         self._events.append(ImageWanted())
 
     # --- the link ---------------------------------------------------------------------
@@ -334,16 +354,37 @@ class RovSession:
         if trunks is None:
             return RovPdu(self.status, ci=self._cancel_pending)
         k = min(pdu.rit, len(trunks) - 1)
-        if self.params.pipelined and k == self._last_sent and self._highest_sent + 1 < len(trunks):
-            k = self._highest_sent + 1
+        if self.params.pipelined and k == self._last_sent:
+            # The operator asks for what the last reply carried: it has not seen it yet.
+            if self._highest_sent + 1 < len(trunks):
+                k = self._highest_sent + 1
+            elif self._queued is not None:
+                return self._send_ahead(pdu)
         self._last_sent = k
         self._highest_sent = max(self._highest_sent, k)
+        return self._trunk_pdu(trunks, k, pdu.eisn)
+
+    def _send_ahead(self, pdu: OperatorPdu) -> RovPdu:
+        """Every trunk of the image was sent: start the queued one, with the next ISN.
+
+        The operator takes it once it has closed the current image (EISN toggled);
+        if that image's last trunk was lost, the next request names it and it is sent
+        again (the last reply no longer counts as its).
+        """
+        queued = self._queued
+        assert queued is not None
+        q = min(self._queued_highest + 1, len(queued) - 1)
+        self._queued_last = q
+        self._queued_highest = max(self._queued_highest, q)
+        self._last_sent = ANTICIPATED
+        return self._trunk_pdu(queued, q, 1 - pdu.eisn)
+
+    def _trunk_pdu(self, trunks: list[bytes], k: int, isn: int) -> RovPdu:
         return RovPdu(
             self.status,
             ft=k == 0,
             lt=k == len(trunks) - 1,
-            isn=pdu.eisn,
-            ci=False,
+            isn=isn,
             itsn=k,
             trunk=trunks[k],
         )

@@ -95,3 +95,30 @@ def test_umci_sim_command(tmp_path) -> None:  # type: ignore[no-untyped-def]
     text = run_umci("sim", "--duration", "30")
     assert text.returncode == 0
     assert "bluerov->operator" in text.stdout
+
+
+def test_default_profile_beats_the_paper_at_the_papers_bit_error_rate() -> None:
+    # The benchmark (bench/table4.py) measures an hour; ten minutes keep the test quick.
+    runs = {
+        p: simulate(
+            MERBOTS, SimOptions(duration_s=600, seed=3, profile=p, ber=0.0007, script="teleop")
+        )
+        for p in ("paper", "default")
+    }
+    paper, default = runs["paper"], runs["default"]
+    ratio = default["images"]["bluerov"]["goodput_bps"] / paper["images"]["bluerov"]["goodput_bps"]
+    assert ratio >= 2.3
+    assert default["cycle_ms"] <= paper["cycle_ms"] == 640
+    assert default["frames_repaired"] > 0
+
+
+def test_an_order_to_an_unreachable_rov_fails_by_timeout() -> None:
+    text = config.packaged_text("merbots").replace(
+        "pose: {north_m: 2, east_m: 0, down_m: 1", "pose: {north_m: 9, east_m: 0, down_m: 1"
+    )
+    far = config.parse_scenario(text)
+    report = simulate(far, SimOptions(duration_s=120, seed=1))
+    orders = report["orders"]["bluerov"]
+    assert orders["accepted"] == 0
+    assert orders["failed"] >= 1
+    assert report["links"]["operator->bluerov"]["lost"]["range"] > 0

@@ -52,6 +52,9 @@ from umci.stack.rov_session import (
 )
 
 VEHICLE_STEP_S = 0.1
+#: The simulated camera's grid (m) and how many encoded views a ROV keeps.
+CAMERA_GRID_M = 0.25
+ENCODED_CACHE = 256
 #: 10 trunks of 40 bytes: the MERBOTS GUI's packets setting converted to bytes.
 DEFAULT_IMAGE_BYTES = 398
 
@@ -101,7 +104,10 @@ class _Rov:
         self.settings = ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
         self.goto_running = False
         self.backtracking = False
-        self.offered: dict[str, float] = {}
+        #: When each image (by digest) was handed to the session, oldest first: the
+        #: camera grid can make two images in a row the same bytes.
+        self.offered: dict[str, list[float]] = {}
+        self._encoded: dict[tuple[object, ...], bytes] = {}
         self._timer = world.scheduler.at(self.session.next_timer(), self._on_timer)
         world.scheduler.after(VEHICLE_STEP_S, self._step)
 
@@ -181,12 +187,30 @@ class _Rov:
     def _offer_image(self) -> None:
         settings = self.settings
         budget = self.session.image_budget(settings.size_bytes or DEFAULT_IMAGE_BYTES)
-        x0, y0, x1, y1 = settings.roi
-        roi = [(x0, y0, x1, y1)] if settings.shift and x1 > x0 and y1 > y0 else None
-        view = self.camera.capture(self.vehicle.position)
-        image = debt.encode(view, budget, roi=roi, roi_shift=settings.shift if roi else 0)
+        where = self.vehicle.position
+        # Views are taken on a grid of CAMERA_GRID_M: a vehicle swaying about one spot
+        # sees the same few views again, and encoding them once keeps an hour of
+        # simulation within seconds (DEBT takes ~10 ms an image).
+        key = (
+            round(where.north_m / CAMERA_GRID_M),
+            round(where.east_m / CAMERA_GRID_M),
+            round(where.down_m / CAMERA_GRID_M),
+            settings,
+            budget,
+        )
+        image = self._encoded.get(key)
+        if image is None:
+            x0, y0, x1, y1 = settings.roi
+            roi = [(x0, y0, x1, y1)] if settings.shift and x1 > x0 and y1 > y0 else None
+            grid = Position(*(k * CAMERA_GRID_M for k in key[:3]))
+            view = self.camera.capture(grid)
+            image = debt.encode(view, budget, roi=roi, roi_shift=settings.shift if roi else 0)
+            if len(self._encoded) >= ENCODED_CACHE:
+                self._encoded.pop(next(iter(self._encoded)))
+            self._encoded[key] = image
         if self.session.offer_image(image):
-            self.offered[hashlib.sha1(image).hexdigest()] = self.world.scheduler.now
+            digest = hashlib.sha1(image).hexdigest()
+            self.offered.setdefault(digest, []).append(self.world.scheduler.now)
 
 
 @dataclass
@@ -393,9 +417,9 @@ class World:
             if isinstance(event, ImageDelivered):
                 record.images += 1
                 record.image_bytes += len(event.image)
-                offered = self.rovs[name].offered.pop(hashlib.sha1(event.image).hexdigest(), None)
-                if offered is not None:
-                    record.image_latency.append(event.time - offered)
+                times = self.rovs[name].offered.get(hashlib.sha1(event.image).hexdigest())
+                if times:
+                    record.image_latency.append(event.time - times.pop(0))
                 self.log({"event": "image", "rov": name, "bytes": len(event.image)})
             elif isinstance(event, OrderUpdate):
                 self._order(name, record, event)

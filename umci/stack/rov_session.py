@@ -359,20 +359,18 @@ class RovSession:
             if self._highest_sent + 1 < len(trunks):
                 k = self._highest_sent + 1
             elif self._queued is not None:
-                return self._send_ahead(pdu)
+                return self._send_ahead(pdu, self._queued)
         self._last_sent = k
         self._highest_sent = max(self._highest_sent, k)
         return self._trunk_pdu(trunks, k, pdu.eisn)
 
-    def _send_ahead(self, pdu: OperatorPdu) -> RovPdu:
+    def _send_ahead(self, pdu: OperatorPdu, queued: list[bytes]) -> RovPdu:
         """Every trunk of the image was sent: start the queued one, with the next ISN.
 
         The operator takes it once it has closed the current image (EISN toggled);
         if that image's last trunk was lost, the next request names it and it is sent
         again (the last reply no longer counts as its).
         """
-        queued = self._queued
-        assert queued is not None
         q = min(self._queued_highest + 1, len(queued) - 1)
         self._queued_last = q
         self._queued_highest = max(self._queued_highest, q)

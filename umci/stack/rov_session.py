@@ -326,15 +326,7 @@ class RovSession:
         trunks = self._trunks
         if trunks is None:
             return None
-        k = self._hold_trunk
-        pdu = RovPdu(
-            self.status,
-            ft=k == 0,
-            lt=k == len(trunks) - 1,
-            isn=self._hold_isn,
-            itsn=k,
-            trunk=trunks[k],
-        )
+        pdu = self._trunk_pdu(trunks, self._hold_trunk, self._hold_isn)
         self._hold_trunk += 1
         if self._hold_trunk == len(trunks):
             self._hold_trunk = 0

@@ -29,7 +29,14 @@ from umci.simnet.camera import SeabedCamera
 from umci.simnet.channel import Channel, mean_std
 from umci.simnet.scheduler import Scheduler
 from umci.simnet.vehicle import Vehicle
-from umci.stack.frame import Frame, Framing, decode_frame, encode_frame, repair_single_bit
+from umci.stack.frame import (
+    BROADCAST_ADDRESS,
+    Frame,
+    Framing,
+    decode_frame,
+    encode_frame,
+    repair_single_bit,
+)
 from umci.stack.operator_session import (
     ImageDelivered,
     OperatorParams,
@@ -368,12 +375,14 @@ class World:
         try:
             decoded = decode_frame(frame, self.profile.framing)
         except DecodeError:
+            if not self.profile.repair_single_bit:
+                return None
             repaired = repair_single_bit(frame, self.profile.framing)
-            if not self.profile.repair_single_bit or repaired is None:
+            if repaired is None:
                 return None
             decoded = decode_frame(repaired, self.profile.framing)
             self.repaired += 1
-        if decoded.dst is not None and decoded.dst not in (address, 15):
+        if decoded.dst is not None and decoded.dst not in (address, BROADCAST_ADDRESS):
             return None
         return decoded.payload
 

@@ -6,7 +6,9 @@ For BER 0 and 0.07 %, runs MERBOTS (one operator, one BlueROV, one S100 link) wi
 the teleop script (the paper's conditions) under the ``paper`` and ``default``
 profiles, and prints each Table 4 figure: the paper's value, the paper profile's
 (with its difference) and the default profile's; then image goodput and how many
-times faster than real time each run was.
+times faster than real time each run was; then target 2 of the protocol-core issue
+at BER 0.07 % (default against paper: goodput, cycle, operator->ROV delay) and the
+bulk script (image bursts) as a fraction of the link's bit rate.
 """
 
 from __future__ import annotations
@@ -35,9 +37,11 @@ PAPER = {
 LINKS = {"rov": "bluerov->operator", "op": "operator->bluerov"}
 
 
-def run(profile: str, ber: float, duration: float, seed: int) -> dict[str, Any]:
+def run(
+    profile: str, ber: float, duration: float, seed: int, script: str = "teleop"
+) -> dict[str, Any]:
     scenario = config.load_packaged("merbots")
-    options = SimOptions(duration_s=duration, seed=seed, profile=profile, ber=ber, script="teleop")
+    options = SimOptions(duration_s=duration, seed=seed, profile=profile, ber=ber, script=script)
     return simulate(scenario, options)
 
 
@@ -71,6 +75,28 @@ def main() -> None:
             f"| {ber:.2%} | {profile} | {report['cycle_ms']:g} | {report['trunk_bytes']} | "
             f"{goodput:g} | {speed:.0f} |"
         )
+    print()
+    paper, default = reports["paper", 0.0007], reports["default", 0.0007]
+    goodput = {n: r["images"]["bluerov"]["goodput_bps"] for n, r in (("p", paper), ("d", default))}
+    delay = {n: r["links"][LINKS["op"]]["delay_ms_mean"] for n, r in (("p", paper), ("d", default))}
+    print("At BER 0.07 %, default against paper profile:")
+    ratio = goodput["d"] / goodput["p"]
+    print(f"- image goodput {goodput['d']:g} / {goodput['p']:g} bit/s = {ratio:.2f}x")
+    print(f"- cycle {default['cycle_ms']:g} ms (paper {paper['cycle_ms']:g} ms)")
+    print(f"- operator->ROV delay {delay['d']:g} ms (paper {delay['p']:g} ms)")
+    print()
+    bit_rate = config.MODEM_CATALOGUE["s100"].bit_rate_bps
+    print("| BER | profile | bulk image goodput bit/s | of the bit rate | images | link losses |")
+    print("|---|---|---|---|---|---|")
+    for profile in ("paper", "default"):
+        for ber in (0.0, 0.0007):
+            report = run(profile, ber, args.duration, args.seed, script="bulk")
+            images = report["images"]["bluerov"]
+            print(
+                f"| {ber:.2%} | {profile} | {images['goodput_bps']:g} | "
+                f"{images['goodput_bps'] / bit_rate:.1%} | {images['delivered']} | "
+                f"{report['recovery']['bluerov']['losses']} |"
+            )
 
 
 if __name__ == "__main__":

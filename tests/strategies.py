@@ -11,12 +11,14 @@ from umci.stack.orders import (
     DisableKeepOrientation,
     GoTo,
     HoldChannel,
+    ImageBurst,
     ImageSettings,
     KeepOrientation,
     Move,
     NavMode,
     NoOrder,
     Order,
+    Sticks,
 )
 from umci.stack.rov_pdu import MAX_TRUNK, RovPdu
 from umci.stack.status import RovStatus
@@ -45,6 +47,8 @@ orders: st.SearchStrategy[Order] = st.one_of(
     st.builds(ImageSettings, rois(), st.integers(0, 15), st.booleans(), st.integers(0, 65535)),
     st.just(DisableKeepOrientation()),
     st.builds(GoTo, metres, metres, metres, headings),
+    st.builds(ImageBurst, st.integers(0, (1 << 64) - 1)),
+    st.builds(Sticks, sticks, sticks, sticks, sticks),
 )
 
 operator_pdus = st.builds(
@@ -69,7 +73,7 @@ statuses = st.builds(
 
 rov_pdus = st.builds(
     RovPdu,
-    statuses,
+    st.one_of(statuses, st.none()),
     st.booleans(),
     st.booleans(),
     bits,

@@ -10,7 +10,7 @@ from umci.config import MODEM_CATALOGUE
 from umci.errors import DecodeError
 from umci.simnet.channel import Channel, mean_std
 from umci.simnet.scheduler import Scheduler
-from umci.stack.frame import Frame, Framing, decode_frame, encode_frame
+from umci.stack.frame import Frame, Framing, decode_frame, encode_frame, split_packet
 from umci.stack.recovery import Position
 
 S100 = MODEM_CATALOGUE["s100"]
@@ -139,3 +139,40 @@ def test_same_seed_same_run() -> None:
 
     assert run(3) == run(3)
     assert run(3) != run(4)
+
+
+def test_one_transmission_of_several_frames_counts_each_and_pays_one_latency() -> None:
+    model = S100.model_copy(update={"jitter_ms": 0.0, "ber": 0.004})
+    sched, channel, got, _ = make(model, terminator=2)
+    frames = [encode_frame(Frame(bytes([k]) * 60, 1, 0)) for k in range(5)]
+    for k in range(100):
+        sched.at(k * 3.0, lambda: channel.send("op", *frames))
+    sched.run(400)
+    stats = channel.stats["op->rov"]
+    assert len(got) == 100  # one delivery per transmission, its frames back to back
+    assert stats.frames_sent == 500
+    assert stats.frames_received + stats.lost["ber"] == 500
+    # Bit errors hit frames one by one (1 - 0.996**520 = 87 % each), not the whole packet.
+    intact = [sum(f in packet for f in frames) for *_, packet in got]
+    assert sum(intact) == stats.frames_received
+    assert any(0 < n < 5 for n in intact)
+    # One latency and one terminator for the 5 frames of 65 bytes.
+    assert got[0][0] == pytest.approx(0.08528 + (5 * 65 + 2) * 8 / 1900, rel=1e-6)
+
+
+def test_split_packet_finds_each_frame_and_repairs_only_where_one_is_due() -> None:
+    frames = [encode_frame(Frame(bytes([0x55, k]) * 20, 2, 0)) for k in range(3)]
+    packet = b"".join(frames)
+    assert split_packet(packet) == ([decode_frame(f) for f in frames], 0)
+    one = bytearray(packet)
+    one[len(frames[0]) + 9] ^= 0x10  # one bit of the second frame's payload
+    found, repaired = split_packet(bytes(one), repair=True)
+    assert (found, repaired) == ([decode_frame(f) for f in frames], 1)
+    # Without repair the second frame is lost; the hunt still finds the third behind it.
+    assert split_packet(bytes(one)) == ([decode_frame(frames[0]), decode_frame(frames[2])], 0)
+    two = bytearray(packet)
+    two[len(frames[0]) + 9] ^= 0x11  # two bits: detected, not repaired
+    assert split_packet(bytes(two), repair=True)[0] == [
+        decode_frame(frames[0]),
+        decode_frame(frames[2]),
+    ]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import pytest
 
+from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
 from umci.stack.operator_session import (
     ImageDelivered,
     ImageDropped,
@@ -19,8 +20,17 @@ from umci.stack.operator_session import (
     OrderUpdate,
     StatusReceived,
 )
-from umci.stack.orders import GoTo, HoldChannel, ImageSettings, KeepOrientation, Move, NavMode
+from umci.stack.orders import (
+    GoTo,
+    HoldChannel,
+    ImageBurst,
+    ImageSettings,
+    KeepOrientation,
+    Move,
+    NavMode,
+)
 from umci.stack.recovery import Position, Recovery, RecoveryParams
+from umci.stack.rov_pdu import RovPdu, decode_rov_pdu
 from umci.stack.rov_session import (
     Backtrack,
     CancelRunning,
@@ -53,10 +63,11 @@ class Pair:
             self.op.receive(pdu, self.now)
         pdu = self.op.next_pdu(self.now)
         if pdu is not None and not down:
-            reply = self.rov.receive(pdu, self.now)
-            assert reply is not None
+            replies = self.rov.receive(pdu, self.now)
+            assert replies
             if not up:
-                self.op.receive(reply, self.now)
+                for reply in replies:
+                    self.op.receive(reply, self.now)
         self.op_events += self.op.pop_events()
         self.rov_events += self.rov.pop_events()
 
@@ -76,7 +87,7 @@ def test_every_valid_pdu_gets_exactly_one_reply() -> None:
     assert pair.op.pdus_sent == 10
     assert pair.rov.replies == 10
     assert sum(isinstance(e, StatusReceived) for e in pair.op_events) == 10
-    assert pair.rov.receive(b"\x00", pair.now) is None  # not a PDU: no reply
+    assert pair.rov.receive(b"\x00", pair.now) == []  # not a PDU: no reply
     assert pair.rov.replies == 10
 
 
@@ -281,8 +292,7 @@ def test_pipelined_poll_sends_new_trunks_while_the_operator_has_not_seen_the_las
     from umci.stack.rov_pdu import decode_rov_pdu
 
     def reply(rit: int) -> int:
-        data = rov.receive(encode_operator_pdu(OperatorPdu(rit=rit)), 1.0)
-        assert data is not None
+        [data] = rov.receive(encode_operator_pdu(OperatorPdu(rit=rit)), 1.0)
         return decode_rov_pdu(data).itsn
 
     # The operator's RIT lags one reply: it asks again for the trunk just sent.
@@ -301,8 +311,7 @@ def test_pipelined_poll_sends_the_queued_image_ahead_and_still_repairs_a_loss() 
     rov.offer_image(bytes([7]) * 118)  # queued: 3 trunks
 
     def reply(rit: int, eisn: int) -> tuple[int, int, int]:
-        data = rov.receive(encode_operator_pdu(OperatorPdu(rit=rit, eisn=eisn)), 1.0)
-        assert data is not None
+        [data] = rov.receive(encode_operator_pdu(OperatorPdu(rit=rit, eisn=eisn)), 1.0)
         pdu = decode_rov_pdu(data)
         return pdu.isn, pdu.itsn, pdu.trunk[0]
 
@@ -313,3 +322,118 @@ def test_pipelined_poll_sends_the_queued_image_ahead_and_still_repairs_a_loss() 
     # The operator closes the first image (EISN toggles): the queued one carries on.
     assert reply(0, 1) == (1, 1, 7)
     assert reply(1, 1) == (1, 2, 7)
+
+
+def _decode_all(pdus: list[bytes]) -> list[RovPdu]:
+    return [decode_rov_pdu(p) for p in pdus]
+
+
+def test_image_burst_sends_what_the_operator_lacks_packed_in_transmissions() -> None:
+    rov = RovSession(RovParams(trunk_len=40, burst_group=3, burst_interval_s=2.0), 0.0)
+    rov.offer_image(bytes(range(256)) * 2)  # 514 bytes with the CRC: 13 trunks
+    order = encode_operator_pdu(OperatorPdu(order=ImageBurst(have=0b1011), oid=0))
+    first = _decode_all(rov.receive(order, 1.0))
+    # Trunks 0, 1 and 3 arrived: the burst starts at 2, three PDUs per transmission,
+    # the status (order accepted, not ready) in the first only.
+    assert [p.itsn for p in first] == [2, 4, 5]
+    assert first[0].status is not None
+    assert first[0].status.eoid == 1
+    assert not first[0].status.ready
+    assert [p.status for p in first[1:]] == [None, None]
+    assert rov.bursting
+    assert rov.next_timer() == pytest.approx(3.0)
+    transmissions = [first]
+    now = 3.0
+    while rov.bursting:
+        assert rov.handle_timer(now - 0.1) == []  # not due yet
+        transmissions.append(_decode_all(rov.handle_timer(now)))
+        now += 2.0
+    assert [p.itsn for t in transmissions for p in t] == [2, *range(4, 13)]
+    last = transmissions[-1][0].status
+    assert last is not None
+    assert last.ready  # the last transmission says it is over
+    assert transmissions[-1][-1].lt
+    # The order again (its first transmission lost): a duplicate, one plain reply.
+    [again] = _decode_all(rov.receive(order, now))
+    assert rov.duplicates == 1
+    assert again.status is not None
+    assert again.status.ready
+
+
+def test_an_operator_pdu_during_a_burst_stops_it() -> None:
+    rov = RovSession(RovParams(trunk_len=40, burst_group=2, burst_interval_s=2.0), 0.0)
+    rov.offer_image(bytes(400))  # 11 trunks
+    rov.receive(encode_operator_pdu(OperatorPdu(order=ImageBurst(), oid=0)), 1.0)
+    assert rov.bursting
+    [reply] = _decode_all(rov.receive(encode_operator_pdu(OperatorPdu(oid=1, rit=2)), 2.0))
+    assert not rov.bursting
+    assert reply.status is not None
+    assert reply.status.ready
+    assert reply.itsn == 2
+
+
+def test_bulk_mode_repeats_only_lost_trunks_and_the_operator_keeps_silent() -> None:
+    group, interval = 4, 2.0
+    op = OperatorSession(
+        OperatorParams(trunk_len=40, burst_reply_s=2.5, burst_gap_s=2.2, burst_group=group)
+    )
+    rov = RovSession(RovParams(trunk_len=40, burst_group=group, burst_interval_s=interval), 0.0)
+    images = [bytes([k]) * 598 for k in range(1, 8)]  # 15 trunks each
+    offered = 0
+    lose = {(0, 5), (0, 9), (1, 14)}  # (image, trunk) lost the first time they are sent
+    sent: list[tuple[int, int]] = []
+    delivered: list[bytes] = []
+    op.set_bulk(True)
+
+    def deliver(pdus: list[bytes], now: float) -> None:
+        for data in pdus:
+            pdu = decode_rov_pdu(data)
+            key = (len(delivered), pdu.itsn)
+            if pdu.trunk:
+                sent.append(key)
+            if key in lose and sent.count(key) == 1:
+                continue
+            op.receive(data, now)
+
+    now = 0.0
+    while len(delivered) < 3 and now < 300:
+        now = round(now + 0.02, 2)
+        rov.pop_events()
+        if rov.wants_image and rov.offer_image(images[offered]):
+            offered += 1
+        deliver(rov.handle_timer(now), now)
+        if now % 0.64 < 0.02:  # one poll per cycle
+            pdu = op.next_pdu(now)
+            if pdu is not None:
+                assert not rov.bursting, "the operator spoke during a burst"
+                deliver(rov.receive(pdu, now), now)
+        delivered += [e.image for e in op.pop_events() if isinstance(e, ImageDelivered)]
+    assert delivered == images[:3]
+    # Every trunk of the three images once, and each lost one once more.
+    first_three = [k for k in sent if k[0] < 3]
+    assert len(first_three) == 3 * 15 + len(lose)
+    assert op.bursts >= 3
+
+
+def test_teleoperation_goes_as_sticks_unless_it_changes_mode_or_arming() -> None:
+    op = OperatorSession(OperatorParams(compact_sticks=True))
+    rov = RovSession(RovParams(), 0.0)
+    rov.update_vehicle(0.0, position=Position(0, 0, 0), heading_deg=0, mode=NavMode.STABILIZE)
+
+    def exchange(move: Move) -> tuple[int, list[Teleop]]:
+        op.set_move(move)
+        pdu = op.next_pdu(0.0)
+        assert pdu is not None
+        for reply in rov.receive(pdu, 0.0):
+            op.receive(reply, 0.0)
+        return len(pdu), [e for e in rov.pop_events() if isinstance(e, Teleop)]
+
+    # Before any status the operator cannot know the mode: a whole Move.
+    assert exchange(Move(x=10, mode=NavMode.STABILIZE))[0] == 7
+    size, teleop = exchange(Move(x=20, r=-5, mode=NavMode.STABILIZE))
+    assert size == 6  # sticks alone: one byte less
+    assert teleop == [Teleop(Move(x=20, r=-5, mode=NavMode.STABILIZE))]
+    assert exchange(Move(x=20, arm=True, mode=NavMode.STABILIZE))[0] == 7
+    size, teleop = exchange(Move(mode=NavMode.DEPTH_HOLD))
+    assert size == 7
+    assert teleop == [Teleop(Move(mode=NavMode.DEPTH_HOLD))]

@@ -122,3 +122,19 @@ def test_an_order_to_an_unreachable_rov_fails_by_timeout() -> None:
     assert orders["accepted"] == 0
     assert orders["failed"] >= 1
     assert report["links"]["operator->bluerov"]["lost"]["range"] > 0
+
+
+def test_bulk_mode_gives_images_most_of_the_bit_rate_at_the_papers_bit_error_rate() -> None:
+    # The benchmark measures an hour (bench/table4.py); twenty minutes keep it quick.
+    report = simulate(
+        MERBOTS, SimOptions(duration_s=1200, seed=1, profile="default", ber=0.0007, script="bulk")
+    )
+    bit_rate = MERBOTS.modem_of("rf0").bit_rate_bps
+    assert report["images"]["bluerov"]["goodput_bps"] >= 0.6 * bit_rate
+    assert report["recovery"]["bluerov"]["losses"] == 0
+
+
+def test_bulk_bursts_never_collide_without_bit_errors() -> None:
+    report = simulate(MERBOTS, SimOptions(duration_s=600, seed=2, ber=0.0, script="bulk"))
+    assert all(link["lost"]["collision"] == 0 for link in report["links"].values())
+    assert report["images"]["bluerov"]["delivered"] >= 20

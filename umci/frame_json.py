@@ -33,12 +33,14 @@ from umci.stack.orders import (
     DisableKeepOrientation,
     GoTo,
     HoldChannel,
+    ImageBurst,
     ImageSettings,
     KeepOrientation,
     Move,
     NavMode,
     NoOrder,
     Order,
+    Sticks,
 )
 from umci.stack.rov_pdu import RovPdu, decode_rov_pdu, encode_rov_pdu
 from umci.stack.status import RovStatus
@@ -72,6 +74,10 @@ def order_to_json(order: Order) -> dict[str, Any]:
         )
     elif isinstance(order, GoTo):
         out.update(x_m=order.x_m, y_m=order.y_m, z_m=order.z_m, heading_deg=order.heading_deg)
+    elif isinstance(order, Sticks):
+        out.update(x=order.x, y=order.y, z=order.z, r=order.r)
+    elif isinstance(order, ImageBurst):
+        out["have"] = [k for k in range(order.have.bit_length()) if order.have >> k & 1]
     return out
 
 
@@ -111,7 +117,7 @@ def rov_pdu_to_json(pdu: RovPdu) -> dict[str, Any]:
         "ft": int(pdu.ft),
         "lt": int(pdu.lt),
         "recovered": int(pdu.recovered),
-        "status": status_to_json(pdu.status),
+        "status": None if pdu.status is None else status_to_json(pdu.status),
         "isn": pdu.isn,
         "ci": int(pdu.ci),
         "itsn": pdu.itsn,
@@ -277,6 +283,20 @@ class _GoToJ(_Strict):
     heading_deg: int
 
 
+class _SticksJ(_Strict):
+    type: Literal["sticks"]
+    x: int = 0
+    y: int = 0
+    z: int = 0
+    r: int = 0
+
+
+class _ImageBurstJ(_Strict):
+    type: Literal["image_burst"]
+    #: indices of the trunks the operator holds
+    have: list[Annotated[int, Field(ge=0, le=63)]] = []
+
+
 _OrderJ = Annotated[
     _NoOrderJ
     | _MoveJ
@@ -284,7 +304,9 @@ _OrderJ = Annotated[
     | _HoldChannelJ
     | _ImageSettingsJ
     | _DisableKeepOrientationJ
-    | _GoToJ,
+    | _GoToJ
+    | _ImageBurstJ
+    | _SticksJ,
     Field(discriminator="type"),
 ]
 
@@ -317,7 +339,8 @@ class _RovPduJ(_Strict):
     ft: int = 0
     lt: int = 0
     recovered: int = 0
-    status: _StatusJ
+    #: None for the status-less PDUs that follow the first one of a burst transmission
+    status: _StatusJ | None
     isn: int = 0
     ci: int = 0
     itsn: int = 0
@@ -356,6 +379,10 @@ def _order_from_json(o: _OrderJ) -> Order:
         return DisableKeepOrientation()
     if isinstance(o, _GoToJ):
         return GoTo(o.x_m, o.y_m, o.z_m, o.heading_deg)
+    if isinstance(o, _SticksJ):
+        return Sticks(o.x, o.y, o.z, o.r)
+    if isinstance(o, _ImageBurstJ):
+        return ImageBurst(sum(1 << k for k in set(o.have)))
     return NoOrder()
 
 
@@ -400,7 +427,7 @@ def _payload_from_json(pdu: dict[str, Any], direction: str | None) -> bytes:
     rov = _RovPduJ.model_validate(pdu)
     s = rov.status
     trunk = _hex(rov.trunk_hex, "pdu.trunk_hex")
-    status = RovStatus(
+    status = None if s is None else RovStatus(
         s.ready, s.eoid, s.loc, s.hold_heading, s.armed, NavMode[s.mode.upper()],
         s.x_m, s.y_m, s.z_m, s.heading_deg, s.roll_deg, s.pitch_deg,
     )  # fmt: skip

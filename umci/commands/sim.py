@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from umci import config
+from umci.simnet import SCRIPTS
 from umci.stack.profile import PROFILES
 
 
@@ -49,10 +50,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument(
         "--script",
-        choices=["mission", "teleop"],
+        choices=list(SCRIPTS),
         default="mission",
         help="mission: orders, images and a drive out of range; teleop: sticks and images "
-        "only (the conditions of the paper's Table 4)",
+        "only (the conditions of the paper's Table 4); bulk: the largest images in "
+        "bulk-image mode (image bursts), the channel given to images",
     )
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     parser.add_argument(

@@ -4,3 +4,6 @@ Everything runs on :class:`umci.simnet.scheduler.Scheduler`'s virtual clock with
 seeded random numbers, so a run is fast and reproducible; the nodes are the same
 protocol core objects (:mod:`umci.stack`) that the real-time runtime drives.
 """
+
+#: The operator scripts of ``umci sim --script`` (see umci.simnet.world.OperatorScript).
+SCRIPTS = ("mission", "teleop", "bulk")

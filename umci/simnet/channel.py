@@ -16,6 +16,11 @@ without its known defects:
   distance; a frame hit by any is delivered with those bits flipped, so the
   receiver's CRC rejects it as a real one would (counted ``ber``).
 
+A transmission is one modem packet: usually one frame, several back to back when a
+ROV bursts image trunks (:class:`umci.stack.orders.ImageBurst`). It pays one
+latency and one terminator; frames are counted one by one (a bit error costs only
+its own frame), the terminator with the packet's last frame.
+
 Jitter is a zero-mean normal with the model's ``jitter_ms`` as standard deviation,
 cut so that no frame leaves before it was handed over: a modem's latency varies
 around its typical value and rarely far from it.
@@ -74,14 +79,14 @@ class _Modem:
     """One node's modem on this link."""
 
     busy_until: float = 0.0
-    fifo: list[tuple[bytes, float]] = field(default_factory=list)
+    fifo: list[tuple[tuple[bytes, ...], float]] = field(default_factory=list)
     fifo_bytes: int = 0
     tx: list[tuple[float, float]] = field(default_factory=list)
     rx: list[_Reception] = field(default_factory=list)
 
 
 Deliver = Callable[[str, str, bytes], None]
-"""``deliver(receiver, sender, frame)``: a frame reached a receiver's modem."""
+"""``deliver(receiver, sender, packet)``: a transmission's bytes reached a receiver's modem."""
 Trace = Callable[[dict[str, object]], None]
 """Receives one dict per channel event (``tx``, ``rx``, ``lost`` with its cause)."""
 
@@ -122,30 +127,33 @@ class Channel:
         """Seconds a frame of ``size`` bytes (plus the modem's terminator) occupies the medium."""
         return (size + self.terminator_bytes) * 8 / self.model.bit_rate_bps
 
-    def send(self, sender: str, frame: bytes) -> bool:
-        """Hand a frame to ``sender``'s modem; False when its TX FIFO cannot take it."""
+    def send(self, sender: str, *frames: bytes) -> bool:
+        """Hand frames to ``sender``'s modem, one transmission; False when its TX FIFO
+        cannot take them."""
         modem = self._modems[sender]
         now = self.scheduler.now
         if modem.busy_until > now or modem.fifo:
-            size = len(frame) + self.terminator_bytes
+            size = sum(map(len, frames)) + self.terminator_bytes
             if modem.fifo_bytes + size > self.model.tx_fifo_bytes:
                 for receiver in self.nodes:
                     if receiver != sender:
-                        self._lost(sender, receiver, LossCause.OVERFLOW, count_sent=True)
+                        for _ in frames:
+                            self._lost(sender, receiver, LossCause.OVERFLOW, count_sent=True)
                 return False
-            modem.fifo.append((frame, now))
+            modem.fifo.append((frames, now))
             modem.fifo_bytes += size
             return True
-        self._start(sender, frame, now, now)
+        self._start(sender, frames, now, now)
         return True
 
-    def _start(self, sender: str, frame: bytes, requested: float, now: float) -> None:
+    def _start(self, sender: str, frames: tuple[bytes, ...], requested: float, now: float) -> None:
         modem = self._modems[sender]
         delay = self.model.intrinsic_delay_ms / 1000
         if self.model.jitter_ms:
             delay = max(delay + self.rng.gauss(0.0, self.model.jitter_ms / 1000), 0.0)
         start = max(now, modem.busy_until) + delay
-        end = start + self.airtime(len(frame))
+        size = sum(map(len, frames))
+        end = start + self.airtime(size)
         modem.busy_until = end
         modem.tx.append((start, end))
         self.busy_time += end - start
@@ -155,10 +163,10 @@ class Channel:
                     reception.collided = True
         if self.trace is not None:
             self.trace({"t": start, "event": "tx", "link": self.name, "from": sender,
-                        "bytes": len(frame) + self.terminator_bytes})  # fmt: skip
+                        "frames": len(frames), "bytes": size + self.terminator_bytes})  # fmt: skip
         for receiver in self.nodes:
             if receiver != sender:
-                self._propagate(sender, receiver, frame, requested, start, end)
+                self._propagate(sender, receiver, frames, requested, start, end)
         self.scheduler.at(end, lambda: self._tx_done(sender))
 
     def _lost(self, sender: str, receiver: str, cause: LossCause, count_sent: bool = False) -> None:
@@ -170,14 +178,21 @@ class Channel:
                         "from": sender, "to": receiver, "cause": cause.value})  # fmt: skip
 
     def _propagate(
-        self, sender: str, receiver: str, frame: bytes, requested: float, start: float, end: float
+        self,
+        sender: str,
+        receiver: str,
+        frames: tuple[bytes, ...],
+        requested: float,
+        start: float,
+        end: float,
     ) -> None:
         direction = self.stats[f"{sender}->{receiver}"]
-        direction.frames_sent += 1
+        direction.frames_sent += len(frames)
         direction.tx_starts.append(start)
         distance = self.position(sender).distance_to(self.position(receiver))
         if not self.model.min_range_m <= distance <= self.model.max_range_m:
-            self._lost(sender, receiver, LossCause.RANGE)
+            for _ in frames:
+                self._lost(sender, receiver, LossCause.RANGE)
             return
         delay = self.model.propagation_ms_per_m * distance / 1000
         reception = _Reception(sender, start + delay, end + delay)
@@ -190,10 +205,10 @@ class Channel:
                 if tx_start < reception.end and reception.start < tx_end:
                     reception.collided = True
         target.rx.append(reception)
-        received = self._bit_errors(frame, distance)
+        received = tuple(self._bit_errors(frame, distance) for frame in frames)
         self.scheduler.at(
             reception.end,
-            lambda: self._rx_done(receiver, reception, frame, received, requested, direction),
+            lambda: self._rx_done(receiver, reception, frames, received, requested, direction),
         )
 
     def _bit_errors(self, frame: bytes, distance: float) -> bytes:
@@ -232,34 +247,37 @@ class Channel:
         self,
         receiver: str,
         reception: _Reception,
-        frame: bytes,
-        received: bytes,
+        frames: tuple[bytes, ...],
+        received: tuple[bytes, ...],
         requested: float,
         direction: DirectionStats,
     ) -> None:
         self._modems[receiver].rx.remove(reception)
         if reception.collided:
-            self._lost(reception.sender, receiver, LossCause.COLLISION)
+            for _ in frames:
+                self._lost(reception.sender, receiver, LossCause.COLLISION)
             return
-        if received is not frame:
-            self._lost(reception.sender, receiver, LossCause.BER)
-        else:
+        for k, (frame, got) in enumerate(zip(frames, received, strict=True)):
+            if got is not frame:
+                self._lost(reception.sender, receiver, LossCause.BER)
+                continue
             direction.frames_received += 1
-            direction.bytes_received += len(frame) + self.terminator_bytes
+            direction.bytes_received += len(frame)
+            direction.bytes_received += self.terminator_bytes if k == len(frames) - 1 else 0
             direction.delays.append(self.scheduler.now - requested)
             if self.trace is not None:
                 self.trace({"t": self.scheduler.now, "event": "rx", "link": self.name,
                             "from": reception.sender, "to": receiver})  # fmt: skip
-        self.deliver(receiver, reception.sender, received)
+        self.deliver(receiver, reception.sender, b"".join(received))
 
     def _tx_done(self, sender: str) -> None:
         modem = self._modems[sender]
         now = self.scheduler.now
         modem.tx = [(s, e) for s, e in modem.tx if e > now]
         if modem.fifo and modem.busy_until <= now:
-            frame, requested = modem.fifo.pop(0)
-            modem.fifo_bytes -= len(frame) + self.terminator_bytes
-            self._start(sender, frame, requested, now + FIFO_GAP_S)
+            frames, requested = modem.fifo.pop(0)
+            modem.fifo_bytes -= sum(map(len, frames)) + self.terminator_bytes
+            self._start(sender, frames, requested, now + FIFO_GAP_S)
 
     def utilisation(self, duration: float) -> float:
         """Fraction of ``duration`` during which some transmission occupied the medium."""

@@ -14,6 +14,7 @@ experiment); relays and several hops come with the multi-robot issue.
 
 from __future__ import annotations
 
+import collections
 import hashlib
 import math
 import random
@@ -24,19 +25,13 @@ from typing import Any
 
 from umci.codecs import debt
 from umci.config import Node, Scenario
-from umci.errors import ConfigError, DecodeError
+from umci.errors import ConfigError
+from umci.simnet import SCRIPTS
 from umci.simnet.camera import SeabedCamera
 from umci.simnet.channel import Channel, mean_std
 from umci.simnet.scheduler import Scheduler
 from umci.simnet.vehicle import Vehicle
-from umci.stack.frame import (
-    BROADCAST_ADDRESS,
-    Frame,
-    Framing,
-    decode_frame,
-    encode_frame,
-    repair_single_bit,
-)
+from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
 from umci.stack.operator_session import (
     ImageDelivered,
     OperatorParams,
@@ -66,7 +61,8 @@ ENCODED_CACHE = 256
 DEFAULT_IMAGE_BYTES = 398
 
 Trace = Callable[[dict[str, Any]], None]
-SCRIPTS = ("mission", "teleop")
+#: The bulk script's images: the largest an image may be (64 trunks).
+BULK_IMAGE_BYTES = 65535
 
 
 @dataclass(frozen=True)
@@ -80,7 +76,8 @@ class SimOptions:
     ber: float | None = None
     trace: Trace | None = None
     #: ``mission``: the full operator script; ``teleop``: sticks and images only, the
-    #: conditions of the paper's Table 4 (no orders, nobody leaves the link's range).
+    #: conditions of the paper's Table 4 (no orders, nobody leaves the link's range);
+    #: ``bulk``: the largest images in bulk-image mode, the channel given to images.
     script: str = "mission"
 
 
@@ -103,6 +100,8 @@ class _Rov:
                 hold_interval_s=world.channel.airtime(profile.rov_frame_max(world.trunk_len))
                 + world.channel.model.intrinsic_delay_ms / 1000,
                 pipelined=profile.pipelined,
+                burst_group=profile.burst_group(world.channel.model, world.trunk_len),
+                burst_interval_s=profile.burst_interval_s(world.channel.model, world.trunk_len),
             ),
             world.scheduler.now,
         )
@@ -111,23 +110,26 @@ class _Rov:
         self.settings = ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
         self.goto_running = False
         self.backtracking = False
-        #: When each image (by digest) was handed to the session, oldest first: the
-        #: camera grid can make two images in a row the same bytes.
-        self.offered: dict[str, list[float]] = {}
+        #: The images (digest, time) the session may still hold, oldest first: it holds
+        #: at most two (in flight and queued), so older offers were delivered or
+        #: dropped. The camera grid can make two images in a row the same bytes.
+        self.offered: collections.deque[tuple[str, float]] = collections.deque(maxlen=2)
         self._encoded: dict[tuple[object, ...], bytes] = {}
         self._timer = world.scheduler.at(self.session.next_timer(), self._on_timer)
         world.scheduler.after(VEHICLE_STEP_S, self._step)
 
-    def receive(self, frame: bytes) -> None:
+    def receive(self, packet: bytes) -> None:
         now = self.world.scheduler.now
-        payload = self.world.payload(frame, self.node.address)
-        if payload is None:
-            return
-        reply = self.session.receive(payload, now)
-        if reply is not None:
-            self.world.channel.send(self.name, self.world.frame(reply, self.node.address, 0))
+        for payload in self.world.payloads(packet, self.node.address):
+            self._send(self.session.receive(payload, now))
         self._handle_events()
         self._reschedule()
+
+    def _send(self, pdus: list[bytes]) -> None:
+        """Hand the PDUs to the modem as one transmission (a burst packs several)."""
+        if pdus:
+            frames = [self.world.frame(pdu, self.node.address, 0) for pdu in pdus]
+            self.world.channel.send(self.name, *frames)
 
     def _reschedule(self) -> None:
         due = self.session.next_timer()
@@ -136,8 +138,7 @@ class _Rov:
             self._timer = self.world.scheduler.at(due, self._on_timer)
 
     def _on_timer(self) -> None:
-        for pdu in self.session.handle_timer(self.world.scheduler.now):
-            self.world.channel.send(self.name, self.world.frame(pdu, self.node.address, 0))
+        self._send(self.session.handle_timer(self.world.scheduler.now))
         self._handle_events()
         self._timer = self.world.scheduler.at(
             max(self.session.next_timer(), self.world.scheduler.now + 1e-3), self._on_timer
@@ -216,8 +217,16 @@ class _Rov:
                 self._encoded.pop(next(iter(self._encoded)))
             self._encoded[key] = image
         if self.session.offer_image(image):
-            digest = hashlib.sha1(image).hexdigest()
-            self.offered.setdefault(digest, []).append(self.world.scheduler.now)
+            self.offered.append((hashlib.sha1(image).hexdigest(), self.world.scheduler.now))
+
+    def delivered(self, image: bytes) -> float | None:
+        """When the image the operator just received was offered (None if unknown)."""
+        digest = hashlib.sha1(image).hexdigest()
+        for entry in self.offered:
+            if entry[0] == digest:
+                self.offered.remove(entry)
+                return entry[1]
+        return None
 
 
 @dataclass
@@ -261,6 +270,10 @@ class OperatorScript:
         self._sticks(session, t0)
         if self.world.options.script == "teleop":
             at(1, lambda: session.submit(ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES), now()))
+            return
+        if self.world.options.script == "bulk":
+            at(1, lambda: session.submit(ImageSettings(size_bytes=BULK_IMAGE_BYTES), now()))
+            at(1, lambda: session.set_bulk(True))
             return
         period = self.period_s
         for start in _repeat(period, self.world.options.duration_s):
@@ -347,10 +360,15 @@ class World:
         self.trunk_len = self.profile.trunk(model)
         self.operator_name = operator.name
         self.operator_position = _position(operator)
-        self.sessions = {
-            rov.name: OperatorSession(OperatorParams(trunk_len=self.trunk_len))
-            for rov in scenario.rovs
-        }
+        burst_reply_s, burst_gap_s = self.profile.burst_wait_s(model, self.trunk_len)
+        params = OperatorParams(
+            trunk_len=self.trunk_len,
+            burst_reply_s=burst_reply_s,
+            burst_gap_s=burst_gap_s,
+            burst_group=self.profile.burst_group(model, self.trunk_len),
+            compact_sticks=self.profile.compact_sticks,
+        )
+        self.sessions = {rov.name: OperatorSession(params) for rov in scenario.rovs}
         self.records = {rov.name: _RovRecord() for rov in scenario.rovs}
         self.repaired = 0
         self._submitted: dict[tuple[str, int], float] = {}
@@ -370,21 +388,13 @@ class World:
             return encode_frame(Frame(pdu, src, dst), Framing.UMCI)
         return encode_frame(Frame(pdu), self.profile.framing)
 
-    def payload(self, frame: bytes, address: int) -> bytes | None:
-        """The PDU of a frame addressed to ``address``; None for a bad or foreign frame."""
-        try:
-            decoded = decode_frame(frame, self.profile.framing)
-        except DecodeError:
-            if not self.profile.repair_single_bit:
-                return None
-            repaired = repair_single_bit(frame, self.profile.framing)
-            if repaired is None:
-                return None
-            decoded = decode_frame(repaired, self.profile.framing)
-            self.repaired += 1
-        if decoded.dst is not None and decoded.dst not in (address, BROADCAST_ADDRESS):
-            return None
-        return decoded.payload
+    def payloads(self, packet: bytes, address: int) -> list[bytes]:
+        """The PDUs of a received packet's good frames that are addressed to ``address``."""
+        frames, repaired = split_packet(
+            packet, self.profile.framing, repair=self.profile.repair_single_bit
+        )
+        self.repaired += repaired
+        return [f.payload for f in frames if f.dst in (None, address, BROADCAST_ADDRESS)]
 
     def log(self, event: dict[str, Any]) -> None:
         if self.options.trace is not None:
@@ -411,14 +421,13 @@ class World:
         self._collect(name)
         self.scheduler.after(self.cycle_s, self._cycle)
 
-    def _deliver(self, receiver: str, sender: str, frame: bytes) -> None:
+    def _deliver(self, receiver: str, sender: str, packet: bytes) -> None:
         if receiver != self.operator_name:
-            self.rovs[receiver].receive(frame)
+            self.rovs[receiver].receive(packet)
             return
-        payload = self.payload(frame, 0)
-        if payload is not None:
+        for payload in self.payloads(packet, 0):
             self.sessions[sender].receive(payload, self.scheduler.now)
-            self._collect(sender)
+        self._collect(sender)
 
     def _collect(self, name: str) -> None:
         record = self.records[name]
@@ -426,9 +435,9 @@ class World:
             if isinstance(event, ImageDelivered):
                 record.images += 1
                 record.image_bytes += len(event.image)
-                times = self.rovs[name].offered.get(hashlib.sha1(event.image).hexdigest())
-                if times:
-                    record.image_latency.append(event.time - times.pop(0))
+                offered = self.rovs[name].delivered(event.image)
+                if offered is not None:
+                    record.image_latency.append(event.time - offered)
                 self.log({"event": "image", "rov": name, "bytes": len(event.image)})
             elif isinstance(event, OrderUpdate):
                 self._order(name, record, event)

@@ -208,3 +208,43 @@ def repair_single_bit(data: bytes, framing: Framing | str = Framing.UMCI) -> byt
     except DecodeError:
         return None
     return repaired
+
+
+def split_packet(
+    data: bytes, framing: Framing | str = Framing.UMCI, *, repair: bool = False
+) -> tuple[list[Frame], int]:
+    """The frames of one modem packet (one transmission), and how many were repaired.
+
+    A packet is frames back to back: one, or several when a ROV bursts image trunks.
+    Where a frame is due (the packet's start, the end of the frame before) a bad one
+    may be repaired (``repair``); past a frame that cannot be, scanning hunts for the
+    next preamble and accepts only frames whose CRC matches as they are, since a
+    single-bit syndrome matches a random false start one time in a hundred.
+    """
+    fmt = FORMATS[Framing(framing)]
+    data = bytes(data)
+    frames: list[Frame] = []
+    repaired = 0
+    pos, due = 0, True
+    while pos + fmt.overhead <= len(data):
+        size = fmt.size(data[pos + fmt.length_index])
+        candidate = data[pos : pos + size]
+        whole = len(candidate) == size
+        if whole and candidate.startswith(fmt.preamble):
+            frame, crc_ok = inspect_frame(candidate, framing)
+            if crc_ok:
+                frames.append(frame)
+                pos, due = pos + size, True
+                continue
+        if due and repair and whole:
+            fixed = repair_single_bit(candidate, framing)
+            if fixed is not None:
+                frames.append(inspect_frame(fixed, framing)[0])
+                repaired += 1
+                pos, due = pos + size, True
+                continue
+        due = False
+        pos = data.find(fmt.preamble, pos + 1)
+        if pos < 0:
+            break
+    return frames, repaired

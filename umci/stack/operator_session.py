@@ -12,6 +12,11 @@ ready again), or ends cancelled (the ROV reported LOC after a CLO) or failed (no
 acceptance, or no completion, within its timeout: the original could wait forever).
 One high-level order is in flight at a time; while it is, the PDU carries it (until
 accepted) or NoOrder (until done) instead of the sticks, as in the original.
+
+In bulk-image mode (:meth:`OperatorSession.set_bulk`) every PDU without a client's
+order asks for an :class:`~umci.stack.orders.ImageBurst` of the trunks still
+missing, and the operator stays silent while the ROV sends them back to back: the
+channel carries images instead of polls, and each burst repeats only what was lost.
 """
 
 from __future__ import annotations
@@ -22,9 +27,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from umci.errors import DecodeError
-from umci.stack.image import Reassembly
+from umci.stack.image import MAX_TRUNKS, Reassembly
 from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
-from umci.stack.orders import HoldChannel, Move, NoOrder, Order
+from umci.stack.orders import HoldChannel, ImageBurst, Move, NoOrder, Order, Sticks
 from umci.stack.rov_pdu import RovPdu, decode_rov_pdu
 from umci.stack.status import RovStatus
 
@@ -57,6 +62,8 @@ class Ticket:
     cancel_requested: bool = False
     #: The order id bit it is sent with (the ROV's EOID when it was first sent).
     oid: int | None = None
+    #: The session's own order (a bulk-mode burst): no events, not in ``tickets``.
+    internal: bool = False
 
 
 # --- events ---------------------------------------------------------------------
@@ -123,6 +130,14 @@ class OperatorParams:
     done_timeout_s: float = 600.0
     #: Extra silence after a hold-channel period, for the ROV's last PDUs to arrive.
     hold_margin_s: float = 1.0
+    #: After asking for a burst: how long to wait, silent, for its first transmission.
+    burst_reply_s: float = 2.5
+    #: After each burst transmission: how long to wait, silent, for the next one.
+    burst_gap_s: float = 2.5
+    #: Trunk PDUs the ROV packs into one burst transmission.
+    burst_group: int = 1
+    #: Send Sticks instead of a Move that changes neither flight mode nor arming.
+    compact_sticks: bool = False
 
 
 class OperatorSession:
@@ -145,7 +160,13 @@ class OperatorSession:
         self._image_seq = 0
         self._shown = 0
         self._silent_until = -1.0
+        self._holding = False
         self._hold_isn: int | None = None
+        self.bulk = False
+        #: Image bursts asked for and finished (bulk mode).
+        self.bursts = 0
+        # The highest trunk index the burst in progress has brought.
+        self._burst_seen = -1
 
     # --- commands from clients ----------------------------------------------------
 
@@ -153,10 +174,17 @@ class OperatorSession:
         """The latest teleoperation order, sent whenever no high-level order is in flight."""
         self.move = move
 
+    def set_bulk(self, on: bool) -> None:
+        """Bulk-image mode on or off (see the module); client orders still go first."""
+        self.bulk = on
+
     def submit(self, order: Order, now: float) -> Ticket:
         """Queue a high-level order; its progress comes out as :class:`OrderUpdate` events."""
-        if isinstance(order, Move | NoOrder):
-            raise ValueError("Move is sent with set_move and NoOrder needs no ticket")
+        if isinstance(order, Move | Sticks | NoOrder | ImageBurst):
+            raise ValueError(
+                "sticks are sent with set_move, NoOrder needs no ticket and bursts come "
+                "with set_bulk"
+            )
         ticket = Ticket(next(self._ids), order, OrderState.QUEUED, now, now)
         self.tickets[ticket.id] = ticket
         self._queue.append(ticket)
@@ -176,19 +204,46 @@ class OperatorSession:
 
     @property
     def silent(self) -> bool:
-        """True while the ROV holds the channel: the operator must not transmit."""
+        """True while the ROV holds the channel or bursts: the operator must not transmit."""
         return self._silent_until >= 0
 
     def next_pdu(self, now: float) -> bytes | None:
-        """The PDU for this cycle, or None while the ROV holds the channel."""
+        """The PDU for this cycle, or None while the ROV holds the channel or bursts."""
         self._check_timeouts(now)
         if self._silent_until >= 0:
             if now < self._silent_until:
                 return None
-            self._end_hold(now)
+            self._end_silence(now)
         pdu = self._build(now)
         self.pdus_sent += 1
+        if isinstance(pdu.order, ImageBurst):
+            # Silent until the burst's first transmission is due (see _burst_heard).
+            self._silent_until = now + self.params.burst_reply_s
+            self._burst_seen = -1
         return encode_operator_pdu(pdu)
+
+    def _burst_heard(self, pdu: RovPdu, now: float) -> None:
+        """A PDU of the burst arrived: stay silent for the transmissions still to come.
+
+        The ROV sends the missing trunks in index order, so those above the highest
+        one seen are still to come (up to trunk 63 while the image's length is
+        unknown). The silence lasts while any are, through one lost transmission but
+        not longer: past the ROV's heartbeat timeout it would start link-loss
+        recovery, which costs far more than a PDU that collides with a late
+        transmission. The last transmission says ready, which ends the silence; a
+        burst that never starts (its order lost) ends it after one reply time.
+        """
+        ticket = self._current
+        if ticket is None or not isinstance(ticket.order, ImageBurst) or not pdu.trunk:
+            return
+        if pdu.status is not None and ticket.state is not OrderState.ACCEPTED:
+            return  # a reply from before the burst
+        self._burst_seen = max(self._burst_seen, pdu.itsn)
+        image, have = self._image, ticket.order.have
+        total = MAX_TRUNKS if image.last_index is None else image.last_index + 1
+        to_come = sum(1 for k in range(self._burst_seen + 1, total) if not have >> k & 1)
+        transmissions = -(-to_come // max(self.params.burst_group, 1))
+        self._silent_until = now + min(transmissions, 2) * self.params.burst_gap_s
 
     def receive(self, data: bytes, now: float) -> None:
         """Handle one ROV PDU (bad bytes are counted out by the caller and ignored here)."""
@@ -196,13 +251,15 @@ class OperatorSession:
             pdu = decode_rov_pdu(data)
         except DecodeError:
             return
-        self.status = pdu.status
-        self._events.append(StatusReceived(pdu.status, pdu.recovered, now))
-        self._orders_from(pdu.status, now)
-        if self._silent_until >= 0:
+        if pdu.status is not None:
+            self.status = pdu.status
+            self._events.append(StatusReceived(pdu.status, pdu.recovered, now))
+            self._orders_from(pdu.status, now)
+        if self._holding:
             self._hold_image(pdu, now)
-        else:
-            self._image_from(pdu, now)
+            return
+        self._burst_heard(pdu, now)
+        self._image_from(pdu, now)
 
     def pop_events(self) -> list[OperatorEvent]:
         """What happened since the last call, oldest first."""
@@ -216,8 +273,11 @@ class OperatorSession:
         ticket = self._current
         if ticket is None and self._queue:
             ticket = self._current = self._queue.pop(0)
+        if ticket is None and self.bulk and not self._cancelling_image:
+            burst = ImageBurst(have=self._image.bitmap)
+            ticket = self._current = Ticket(0, burst, OrderState.QUEUED, now, now, internal=True)
         if ticket is None:
-            return self._pdu(self.move, eoid)
+            return self._pdu(self._teleop(), eoid)
         if ticket.cancel_requested:
             return self._pdu(NoOrder(), eoid, clo=True)
         if ticket.oid is None:
@@ -225,6 +285,18 @@ class OperatorSession:
             self._emit(ticket, OrderState.SENT, now)
         order = ticket.order if ticket.state is OrderState.SENT else NoOrder()
         return self._pdu(order, ticket.oid)
+
+    def _teleop(self) -> Move | Sticks:
+        """The latest Move, or its sticks alone when the ROV already flies as it asks."""
+        move, status = self.move, self.status
+        if (
+            self.params.compact_sticks
+            and status is not None
+            and status.mode == move.mode
+            and not (move.arm or move.disarm)
+        ):
+            return Sticks(move.x, move.y, move.z, move.r)
+        return move
 
     def _pdu(self, order: Order, oid: int, *, clo: bool = False) -> OperatorPdu:
         """A PDU with this session's image flags: RIT asks for the lowest missing trunk."""
@@ -252,7 +324,7 @@ class OperatorSession:
             self._emit(ticket, OrderState.ACCEPTED, now)
             if isinstance(ticket.order, HoldChannel):
                 self._start_hold(ticket.order, now)
-        if ticket.state is OrderState.ACCEPTED and status.ready and self._silent_until < 0:
+        if ticket.state is OrderState.ACCEPTED and status.ready and not self._holding:
             self._finish(ticket, OrderState.DONE, now)
 
     def _check_timeouts(self, now: float) -> None:
@@ -276,12 +348,17 @@ class OperatorSession:
 
     def _emit(self, ticket: Ticket, state: OrderState, now: float, reason: str = "") -> None:
         ticket.state, ticket.updated, ticket.reason = state, now, reason
-        self._events.append(OrderUpdate(ticket.id, ticket.order, state, now, reason))
+        if not ticket.internal:
+            self._events.append(OrderUpdate(ticket.id, ticket.order, state, now, reason))
 
     def _finish(self, ticket: Ticket, state: OrderState, now: float, reason: str = "") -> None:
         self._emit(ticket, state, now, reason)
         if self._current is ticket:
             self._current = None
+        if isinstance(ticket.order, ImageBurst):
+            # The burst is over (or never came): the operator may speak again.
+            self.bursts += 1
+            self._silent_until = -1.0
 
     # --- images ------------------------------------------------------------------------
 
@@ -338,6 +415,7 @@ class OperatorSession:
 
     def _start_hold(self, order: HoldChannel, now: float) -> None:
         self._silent_until = now + order.seconds + self.params.hold_margin_s
+        self._holding = True
         self._hold_isn = None
         self._reset_image(now, "the ROV took the channel")
 
@@ -350,8 +428,18 @@ class OperatorSession:
         self._hold_isn = pdu.isn
         self._store(pdu, now, self._reset_image)
 
-    def _end_hold(self, now: float) -> None:
+    def _end_silence(self, now: float) -> None:
+        """The silence ran out: a hold channel period ended, or a burst went quiet.
+
+        A burst that went quiet without saying it was over (its last transmission
+        lost) is settled by the next PDU: the ROV stops bursting and replies.
+        """
         self._silent_until = -1.0
+        if self._holding:
+            self._end_hold(now)
+
+    def _end_hold(self, now: float) -> None:
+        self._holding = False
         self._hold_isn = None
         # The ROV dropped what it was streaming; the next image starts from trunk 0.
         self._reset_image(now, "incomplete when the hold channel ended")

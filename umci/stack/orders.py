@@ -18,7 +18,12 @@ from umci.stack.bits import Field, Layout, flag, reserved
 
 
 class OrderType(enum.IntEnum):
-    """The 4-bit order type (OT). 7 ("order incoming", never used) and 8..15 are reserved."""
+    """The 4-bit order type (OT).
+
+    0..6 are the original's; 7 was its "order incoming", never used, and stays free so
+    that captures of the original decode as they did. 8 and 9 are UMCI's own; 10..15
+    are reserved.
+    """
 
     NONE = 0
     MOVE = 1
@@ -27,6 +32,8 @@ class OrderType(enum.IntEnum):
     IMAGE_SETTINGS = 4
     DISABLE_KEEP_ORIENTATION = 5
     GOTO = 6
+    IMAGE_BURST = 8
+    STICKS = 9
 
     @property
     def label(self) -> str:
@@ -143,6 +150,38 @@ class Move:
             disarm=bool(values["disarm"]),
             mode=NavMode(values["mode"]),
         )
+
+
+@dataclass(frozen=True)
+class Sticks:
+    """Teleoperation sticks alone: a Move that keeps the ROV's flight mode and arming.
+
+    The default profile sends it instead of a Move whenever the Move would only
+    repeat the mode the ROV reports and asks for no arming change: one byte less
+    than a Move, which with the address byte of the ``umci`` framing makes the
+    teleoperation frame as short as the original's.
+    """
+
+    x: int = 0
+    y: int = 0
+    z: int = 0
+    r: int = 0
+
+    TYPE: ClassVar[OrderType] = OrderType.STICKS
+    LAYOUT: ClassVar[Layout] = Layout(
+        "sticks",
+        [
+            Field(axis, 8, signed=True, lo=-STICK_LIMIT, hi=STICK_LIMIT)
+            for axis in ("x", "y", "z", "r")
+        ],
+    )
+
+    def fields(self) -> dict[str, int]:
+        return {"x": self.x, "y": self.y, "z": self.z, "r": self.r}
+
+    @classmethod
+    def from_fields(cls, values: dict[str, int], offset: int) -> Sticks:
+        return cls(x=values["x"], y=values["y"], z=values["z"], r=values["r"])
 
 
 @dataclass(frozen=True)
@@ -293,8 +332,41 @@ class GoTo:
         )
 
 
+@dataclass(frozen=True)
+class ImageBurst:
+    """Send back to back every trunk of the image in transfer that the operator lacks.
+
+    UMCI's bulk-image order (the default profile's answer to the original's hold
+    channel, which streamed each trunk once and could never repair a loss): ``have``
+    has bit k set for each trunk k the operator holds, so one burst repeats exactly
+    what was lost, and the next burst order, with the new bitmap, is the
+    acknowledgement. The ROV packs several trunk PDUs into each transmission and
+    reports ready again with the last one.
+    """
+
+    have: int = 0
+
+    TYPE: ClassVar[OrderType] = OrderType.IMAGE_BURST
+    LAYOUT: ClassVar[Layout] = Layout("image_burst", [Field("have", 64)])
+
+    def fields(self) -> dict[str, int]:
+        return {"have": self.have}
+
+    @classmethod
+    def from_fields(cls, values: dict[str, int], offset: int) -> ImageBurst:
+        return cls(have=values["have"])
+
+
 Order = (
-    NoOrder | Move | KeepOrientation | HoldChannel | ImageSettings | DisableKeepOrientation | GoTo
+    NoOrder
+    | Move
+    | KeepOrientation
+    | HoldChannel
+    | ImageSettings
+    | DisableKeepOrientation
+    | GoTo
+    | ImageBurst
+    | Sticks
 )
 
 ORDER_CLASSES: dict[OrderType, type[Order]] = {
@@ -307,6 +379,8 @@ ORDER_CLASSES: dict[OrderType, type[Order]] = {
         ImageSettings,
         DisableKeepOrientation,
         GoTo,
+        ImageBurst,
+        Sticks,
     )
 }
 

@@ -15,7 +15,13 @@ everything from the link model instead of constants:
 * the trunk is the largest that keeps that cycle within the paper's 640 ms (so the
   operator's orders still reach the ROV at least as often);
 * a frame with a single wrong bit is repaired from its CRC's syndrome instead of
-  dropped (:func:`umci.stack.frame.repair_single_bit`).
+  dropped (:func:`umci.stack.frame.repair_single_bit`);
+* teleoperation that changes no flight mode or arming goes as a 4-byte Sticks order
+  instead of a 5-byte Move, so the address byte costs the operator's frames nothing.
+
+Both profiles size image bursts (bulk-image mode) from the link model: as many trunk
+PDUs per transmission as the modem's TX FIFO holds, one transmission per airtime
+and modem latency.
 
 ``docs/protocol.md`` says what each lever buys.
 """
@@ -29,8 +35,11 @@ from umci.config import ModemModel
 from umci.stack.frame import Framing, frame_format
 from umci.stack.operator_pdu import HEADER_SIZE as OPERATOR_HEADER
 from umci.stack.orders import ORDER_CLASSES
+from umci.stack.rov_pdu import BARE_HEADER_SIZE, MAX_TRUNK
 from umci.stack.rov_pdu import HEADER_SIZE as ROV_HEADER
-from umci.stack.rov_pdu import MAX_TRUNK
+
+#: The most trunk PDUs one burst transmission carries.
+MAX_BURST_GROUP = 8
 
 
 @dataclass(frozen=True)
@@ -53,6 +62,8 @@ class Profile:
     pipelined: bool = False
     #: Whether receivers repair single-bit errors from the CRC syndrome.
     repair_single_bit: bool = False
+    #: Whether the operator sends Sticks for a Move that changes no mode or arming.
+    compact_sticks: bool = False
 
     def operator_frame_max(self) -> int:
         """Bytes of the largest operator frame (a GoTo or image-settings order)."""
@@ -62,6 +73,42 @@ class Profile:
     def rov_frame_max(self, trunk_len: int) -> int:
         """Bytes of a ROV frame carrying a full trunk."""
         return frame_format(self.framing).size(ROV_HEADER + trunk_len)
+
+    def bare_frame(self, trunk_len: int) -> int:
+        """Bytes of a status-less ROV frame carrying a full trunk (in a burst)."""
+        return frame_format(self.framing).size(BARE_HEADER_SIZE + trunk_len)
+
+    def burst_group(self, model: ModemModel, trunk_len: int) -> int:
+        """Trunk PDUs per burst transmission: what the modem's TX FIFO takes at once."""
+        room = model.tx_fifo_bytes - model.terminator_bytes - self.rov_frame_max(trunk_len)
+        return max(1, min(MAX_BURST_GROUP, 1 + room // self.bare_frame(trunk_len)))
+
+    def burst_bytes(self, model: ModemModel, trunk_len: int) -> int:
+        """Bytes of a full burst transmission, terminator included."""
+        group = self.burst_group(model, trunk_len)
+        bare = (group - 1) * self.bare_frame(trunk_len)
+        return self.rov_frame_max(trunk_len) + bare + model.terminator_bytes
+
+    def burst_interval_s(self, model: ModemModel, trunk_len: int) -> float:
+        """Time between two burst transmissions: one's airtime and the modem's latency."""
+        airtime = self.burst_bytes(model, trunk_len) * 8 / model.bit_rate_bps
+        return airtime + model.intrinsic_delay_ms / 1000
+
+    def burst_wait_s(self, model: ModemModel, trunk_len: int) -> tuple[float, float]:
+        """How long the operator waits, silent, for a burst's first and next transmissions.
+
+        The first comes after the order's airtime, both modems' latency and one
+        transmission; each next one a burst interval after the one before; both
+        with a guard of the jitter and the propagation.
+        """
+        guard = (
+            2 * self.guard_sigmas * model.jitter_ms * math.sqrt(2)
+            + 2 * model.propagation_ms_per_m * model.max_range_m
+        ) / 1000
+        order = (self.operator_frame_max() + model.terminator_bytes) * 8 / model.bit_rate_bps
+        interval = self.burst_interval_s(model, trunk_len)
+        first = order + model.intrinsic_delay_ms / 1000 + interval + guard
+        return first, interval + guard
 
     def _fixed_part_s(self, model: ModemModel) -> float:
         """The cycle's time that does not depend on the frames' sizes.
@@ -102,5 +149,6 @@ DEFAULT = Profile(
     fixed_cycle_s=None,
     pipelined=True,
     repair_single_bit=True,
+    compact_sticks=True,
 )
 PROFILES = {p.name: p for p in (PAPER, DEFAULT)}

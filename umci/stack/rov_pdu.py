@@ -3,11 +3,15 @@
 ::
 
     byte 0       FT:1 | LT:1 | RC:1 | STATUS LENGTH:5  first trunk, last trunk, recovered,
-                                                       status length (12)
+                                                       status length (12, or 0)
     bytes 1..12  status (:mod:`umci.stack.status`)
     byte 13      ISN:1 | CI:1 | ITSN:6                 image sequence bit (echoes EISN),
                                                        image cancelled, trunk index
     bytes 14..   the trunk's bytes (none when no image is being sent)
+
+A status length of 0 (no status bytes; the trunk info is byte 1) is UMCI's: the PDUs
+after the first of one burst transmission (:class:`umci.stack.orders.ImageBurst`)
+leave out the status the first one already carries, 12 bytes of every 87 on the S100.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from umci.stack.status import STATUS_SIZE, RovStatus, decode_status, encode_stat
 INFO = Layout("info", [flag("ft"), flag("lt"), flag("recovered"), Field("status_len", 5)])
 TRUNK_INFO = Layout("trunk_info", [Field("isn", 1), flag("ci"), Field("itsn", 6)])
 HEADER_SIZE = INFO.size + STATUS_SIZE + TRUNK_INFO.size
+#: The header of a PDU without status.
+BARE_HEADER_SIZE = INFO.size + TRUNK_INFO.size
 #: The largest trunk one frame can carry.
 MAX_TRUNK = MAX_PAYLOAD - HEADER_SIZE
 
@@ -32,7 +38,8 @@ MAX_TRUNK = MAX_PAYLOAD - HEADER_SIZE
 class RovPdu:
     """What a ROV sends in reply to each operator PDU: its status and one image trunk."""
 
-    status: RovStatus = field(default_factory=RovStatus)
+    #: None in the status-less PDUs of a burst (status length 0).
+    status: RovStatus | None = field(default_factory=RovStatus)
     ft: bool = False
     lt: bool = False
     isn: int = 0
@@ -46,11 +53,12 @@ def encode_rov_pdu(pdu: RovPdu) -> bytes:
     """The bytes of ``pdu``; EncodeError names the field that does not fit."""
     if len(pdu.trunk) > MAX_TRUNK:
         raise EncodeError(f"{len(pdu.trunk)} bytes is more than {MAX_TRUNK}", field="trunk")
+    status = b"" if pdu.status is None else encode_status(pdu.status)
     return (
         INFO.pack(
-            {"ft": pdu.ft, "lt": pdu.lt, "recovered": pdu.recovered, "status_len": STATUS_SIZE}
+            {"ft": pdu.ft, "lt": pdu.lt, "recovered": pdu.recovered, "status_len": len(status)}
         )
-        + encode_status(pdu.status)
+        + status
         + TRUNK_INFO.pack({"isn": pdu.isn, "ci": pdu.ci, "itsn": pdu.itsn})
         + bytes(pdu.trunk)
     )
@@ -60,14 +68,15 @@ def decode_rov_pdu(data: bytes) -> RovPdu:
     """Parse a ROV PDU that fills ``data``; DecodeError otherwise."""
     data = bytes(data)
     info = INFO.unpack(data, 0)
-    if info["status_len"] != STATUS_SIZE:
+    status_len = info["status_len"]
+    if status_len not in (0, STATUS_SIZE):
         raise DecodeError(
-            f"status length {info['status_len']}, expected {STATUS_SIZE}",
+            f"status length {status_len}, expected {STATUS_SIZE} or 0",
             field="info.status_len",
             offset=0,
         )
-    status = decode_status(data, INFO.size)
-    trunk_info = TRUNK_INFO.unpack(data, INFO.size + STATUS_SIZE)
+    status = decode_status(data, INFO.size) if status_len else None
+    trunk_info = TRUNK_INFO.unpack(data, INFO.size + status_len)
     return RovPdu(
         status=status,
         ft=bool(info["ft"]),
@@ -75,6 +84,6 @@ def decode_rov_pdu(data: bytes) -> RovPdu:
         isn=trunk_info["isn"],
         ci=bool(trunk_info["ci"]),
         itsn=trunk_info["itsn"],
-        trunk=data[HEADER_SIZE:],
+        trunk=data[INFO.size + status_len + TRUNK_INFO.size :],
         recovered=bool(info["recovered"]),
     )

@@ -1,8 +1,10 @@
 """The ROV's side of UMCI-RCP: one reply per operator PDU, orders, images, link loss.
 
 Sans-IO: :meth:`RovSession.receive` takes an operator PDU's bytes and the time and
-returns the reply PDU to send (exactly one per valid PDU: the poll/response of the
-point-to-point TDMA); what the vehicle, the camera and the logs must do comes out of
+returns the reply to send (exactly one PDU per valid PDU: the poll/response of the
+point-to-point TDMA; several, to go in one transmission, when it starts an
+:class:`~umci.stack.orders.ImageBurst`); what the vehicle, the camera and the logs
+must do comes out of
 :meth:`RovSession.pop_events`. The vehicle layer feeds the pose in with
 :meth:`RovSession.update_vehicle` and says when a GoTo is reached with
 :meth:`RovSession.order_finished`; the camera pipeline hands encoded images to
@@ -27,12 +29,14 @@ from umci.stack.orders import (
     DisableKeepOrientation,
     GoTo,
     HoldChannel,
+    ImageBurst,
     ImageSettings,
     KeepOrientation,
     Move,
     NavMode,
     NoOrder,
     Order,
+    Sticks,
 )
 from umci.stack.recovery import LinkState, Position, Recovery, RecoveryParams
 from umci.stack.rov_pdu import RovPdu, encode_rov_pdu
@@ -106,6 +110,10 @@ class RovParams:
     #: The operator polls before it has seen the previous reply (pipelined poll), so a
     #: request for the trunk just sent means "not seen yet", not "lost": send new ones.
     pipelined: bool = False
+    #: Trunk PDUs per transmission of an image burst (the first carries the status).
+    burst_group: int = 1
+    #: Time between two transmissions of a burst: one's airtime and the modem's latency.
+    burst_interval_s: float = 0.5
 
 
 class RovSession:
@@ -138,6 +146,12 @@ class RovSession:
         self._highest_sent = -1
         self._queued_last = -1
         self._queued_highest = -1
+        # The image an image burst sends, the trunks it has still to send, its ISN and
+        # when the next transmission is due.
+        self._burst_trunks: list[bytes] = []
+        self._burst: list[int] = []
+        self._burst_isn = 0
+        self._burst_next = 0.0
 
     # --- inputs from the vehicle and the camera ------------------------------------
 
@@ -220,14 +234,27 @@ class RovSession:
         """Streaming image trunks on its own (hold channel) while the operator is silent."""
         return self._hold_until is not None
 
+    @property
+    def bursting(self) -> bool:
+        """An image burst has transmissions left to send."""
+        return bool(self._burst)
+
     def next_timer(self) -> float:
-        """When :meth:`handle_timer` wants to run: the next hold-channel PDU or the heartbeat."""
+        """When :meth:`handle_timer` wants to run: the next hold-channel PDU or burst
+        transmission, or the heartbeat check."""
         if self._hold_until is not None:
             return min(self._hold_next, self._hold_until)
+        if self._burst:
+            return self._burst_next
         return self.recovery.next_timer()
 
     def handle_timer(self, now: float) -> list[bytes]:
-        """Send the hold-channel stream when due, and watch the heartbeat; PDUs to send."""
+        """Send the hold-channel stream or the burst when due, and watch the heartbeat.
+
+        Returns the PDUs to send, together in one transmission.
+        """
+        if self._burst:
+            return self._burst_transmission(now) if now >= self._burst_next else []
         if self._hold_until is not None:
             if now >= self._hold_until:
                 self._end_hold()
@@ -240,23 +267,32 @@ class RovSession:
             self._events.append(LinkLost(now))
         return []
 
-    def receive(self, data: bytes, now: float) -> bytes | None:
-        """Handle one operator PDU; return the reply PDU, or None if ``data`` is not a PDU."""
+    def receive(self, data: bytes, now: float) -> list[bytes]:
+        """Handle one operator PDU; return the reply: the PDUs to send in one transmission.
+
+        That is one PDU, or the first transmission of an image burst the PDU starts;
+        nothing when ``data`` is not an operator PDU.
+        """
         try:
             pdu = decode_operator_pdu(data)
         except DecodeError:
-            return None
+            return []
+        if self._burst:
+            # The operator speaks again, so it no longer listens to the burst: stop it.
+            self._end_burst()
         if self.recovery.heard_operator(now):
             self._events.append(LinkRestored(now))
             # Flag the replies of the next heartbeat period, so a lost reply cannot hide it.
             self._recovered_until = now + self.params.recovery.timeout_s
         self._images_from(pdu)
         self._orders_from(pdu, now)
+        self.replies += 1
+        if self._burst:
+            return self._burst_transmission(now)
         reply = self._reply(pdu)
         if self.params.report_recovery and now <= self._recovered_until:
             reply = replace(reply, recovered=True)
-        self.replies += 1
-        return encode_rov_pdu(reply)
+        return [encode_rov_pdu(reply)]
 
     def pop_events(self) -> list[RovEvent]:
         """What happened since the last call, oldest first."""
@@ -284,6 +320,10 @@ class RovSession:
         if isinstance(order, Move):
             self._events.append(Teleop(order))
             return
+        if isinstance(order, Sticks):
+            move = Move(order.x, order.y, order.z, order.r, mode=self.status.mode)
+            self._events.append(Teleop(move))
+            return
         if pdu.oid != self.status.eoid:
             if not isinstance(order, NoOrder) or pdu.clo:
                 self.duplicates += 1
@@ -298,8 +338,11 @@ class RovSession:
             return
         if self._running is not None:
             self._events.append(CancelRunning())
-        self._execute(order, now)
         self.status = replace(self.status, eoid=1 - self.status.eoid, loc=False)
+        if isinstance(order, ImageBurst):
+            self._start_burst(order, pdu.eisn, now)
+        else:
+            self._execute(order, now)
 
     def _execute(self, order: Order, now: float) -> None:
         self._events.append(Execute(order))
@@ -340,6 +383,47 @@ class RovSession:
         self._hold_trunk = 0
         self.status = replace(self.status, ready=True)
         self._next_image()  # the operator starts afresh: drop the half-streamed image
+
+    def _start_burst(self, order: ImageBurst, isn: int, now: float) -> None:
+        """Queue every trunk of the image in transfer that ``order`` says is missing."""
+        trunks = self._trunks
+        if trunks is None:
+            return  # nothing to send: the reply says ready, and the burst is over
+        self._burst_trunks = trunks
+        self._burst = [k for k in range(len(trunks)) if not order.have >> k & 1]
+        self._burst_isn = isn
+        if self._burst:
+            self._running = order
+            self.status = replace(self.status, ready=False)
+            # No Move will come while the channel carries images: sticks to neutral.
+            self._events.append(Teleop(Move(mode=self.status.mode)))
+
+    def _burst_transmission(self, now: float) -> list[bytes]:
+        """The next transmission of the burst: its first PDU with the status, the rest bare.
+
+        The last one says ready again, which tells the operator the burst is over.
+        """
+        trunks = self._burst_trunks
+        group = self._burst[: max(self.params.burst_group, 1)]
+        del self._burst[: len(group)]
+        self._highest_sent = max(self._highest_sent, *group)
+        if not self._burst:
+            self._end_burst()
+        self._burst_next = now + self.params.burst_interval_s
+        # The operator is silent on purpose until this transmission is on the air and
+        # the next begins: the heartbeat timeout counts from the burst's real end.
+        self.recovery.suspend(now + (2 if self._burst else 1) * self.params.burst_interval_s)
+        pdus = [self._trunk_pdu(trunks, k, self._burst_isn) for k in group]
+        return [
+            encode_rov_pdu(p if i == 0 else replace(p, status=None)) for i, p in enumerate(pdus)
+        ]
+
+    def _end_burst(self) -> None:
+        self._burst = []
+        self._running = None
+        self.status = replace(self.status, ready=True)
+        # The next request names exactly what is missing: nothing is in flight.
+        self._last_sent = -1
 
     def _reply(self, pdu: OperatorPdu) -> RovPdu:
         trunks = self._trunks

@@ -50,6 +50,12 @@ BROADCAST_ADDRESS = 15
 #: The frame's length byte bounds a frame payload.
 MAX_MTU_BYTES = 255
 
+#: A modem's latency stays within this many jitter deviations of its typical value.
+JITTER_BOUND_SIGMAS = 4.0
+#: Beam attenuation of blue light in clear ocean water (1/m), and its growth per NTU.
+CLEAR_WATER_ATTENUATION_PER_M = 0.05
+TURBIDITY_ATTENUATION = 0.2
+
 #: Scenarios shipped in the package (``umci/scenarios/<name>.yaml``).
 PACKAGED_SCENARIOS = ("twinbot", "merbots")
 #: The scenario ``umci swarm`` runs with no file.
@@ -127,6 +133,31 @@ class ModemModel(_Model):
     own_mac: bool = False
     #: Bytes the modem needs after each packet and sends with it (the S100's CR LF).
     terminator_bytes: Annotated[int, Field(ge=0, le=8)] = 0
+    #: Water turbidity (NTU): shortens an optical link's range (see effective_max_range_m).
+    turbidity_ntu: NonNegativeFloat = 0.0
+
+    @property
+    def jitter_bound_ms(self) -> float:
+        """The most a modem's latency strays from its typical value: 4 jitter deviations.
+
+        The simulator draws jitter from a normal cut there, so a TDMA slot that waits
+        this long for a reply cannot overlap the next one.
+        """
+        return JITTER_BOUND_SIGMAS * self.jitter_ms
+
+    @property
+    def effective_max_range_m(self) -> float:
+        """The range the medium allows: ``max_range_m``, shortened by turbidity for light.
+
+        Light's beam attenuation grows with turbidity, about c = 0.05 + 0.2 NTU per
+        metre from clear ocean to turbid coastal water, and an optical link's range
+        scales with 1 / c: ``max_range_m`` holds in clear water, half of it at
+        0.25 NTU, a tenth at 2.25 NTU.
+        """
+        if self.medium is not Medium.OPTICAL or not self.turbidity_ntu:
+            return self.max_range_m
+        clear = CLEAR_WATER_ATTENUATION_PER_M
+        return self.max_range_m * clear / (clear + TURBIDITY_ATTENUATION * self.turbidity_ntu)
 
     @field_validator("ber", mode="before")
     @classmethod

@@ -22,8 +22,13 @@ latency and one terminator; frames are counted one by one (a bit error costs onl
 its own frame), the terminator with the packet's last frame.
 
 Jitter is a zero-mean normal with the model's ``jitter_ms`` as standard deviation,
-cut so that no frame leaves before it was handed over: a modem's latency varies
-around its typical value and rarely far from it.
+cut at ``jitter_bound_ms`` (4 deviations) and so that no frame leaves before it was
+handed over: a modem's latency varies around its typical value and never far from
+it, which lets a TDMA master know how long a reply can take.
+
+A modem that does its own medium access (``own_mac``, the EvoLogics S2CR's D-MAC)
+waits until the medium is quiet before it transmits, so its link has no collisions
+whatever UMCI sends it; the wait adds to the delay, as the modem's handshakes do.
 
 Everything is counted per direction (``sender->receiver``), the way the report and
 the paper's Table 4 present it.
@@ -122,6 +127,8 @@ class Channel:
         self.busy_time = 0.0
         self._modems = {n: _Modem() for n in self.nodes}
         self._ber = model.ber_function()
+        # When the last transmission has reached every node (own_mac links wait for it).
+        self._medium_quiet = 0.0
 
     def airtime(self, size: int) -> float:
         """Seconds a frame of ``size`` bytes (plus the modem's terminator) occupies the medium."""
@@ -150,10 +157,17 @@ class Channel:
         modem = self._modems[sender]
         delay = self.model.intrinsic_delay_ms / 1000
         if self.model.jitter_ms:
-            delay = max(delay + self.rng.gauss(0.0, self.model.jitter_ms / 1000), 0.0)
+            bound = self.model.jitter_bound_ms / 1000
+            jitter = min(max(self.rng.gauss(0.0, self.model.jitter_ms / 1000), -bound), bound)
+            delay = max(delay + jitter, 0.0)
         start = max(now, modem.busy_until) + delay
+        if self.model.own_mac:
+            start = max(start, self._medium_quiet)
         size = sum(map(len, frames))
         end = start + self.airtime(size)
+        if self.model.own_mac:
+            farthest = max(self.position(sender).distance_to(self.position(n)) for n in self.nodes)
+            self._medium_quiet = end + self.model.propagation_ms_per_m * farthest / 1000
         modem.busy_until = end
         modem.tx.append((start, end))
         self.busy_time += end - start
@@ -190,7 +204,7 @@ class Channel:
         direction.frames_sent += len(frames)
         direction.tx_starts.append(start)
         distance = self.position(sender).distance_to(self.position(receiver))
-        if not self.model.min_range_m <= distance <= self.model.max_range_m:
+        if not self.model.min_range_m <= distance <= self.model.effective_max_range_m:
             for _ in frames:
                 self._lost(sender, receiver, LossCause.RANGE)
             return

@@ -14,8 +14,6 @@ experiment); relays and several hops come with the multi-robot issue.
 
 from __future__ import annotations
 
-import collections
-import hashlib
 import math
 import random
 import time
@@ -23,14 +21,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from umci.codecs import debt
 from umci.config import Node, Scenario
 from umci.errors import ConfigError
 from umci.simnet import SCRIPTS
-from umci.simnet.camera import SeabedCamera
 from umci.simnet.channel import Channel, mean_std
+from umci.simnet.rov import DEFAULT_IMAGE_BYTES, SimRov, node_position
 from umci.simnet.scheduler import Scheduler
-from umci.simnet.vehicle import Vehicle
 from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
 from umci.stack.operator_session import (
     ImageDelivered,
@@ -43,22 +39,8 @@ from umci.stack.orders import GoTo, ImageSettings, KeepOrientation, Move, NavMod
 from umci.stack.profile import PROFILES, Profile
 from umci.stack.recovery import Position
 from umci.stack.rov_session import (
-    Backtrack,
-    CancelRunning,
-    Execute,
-    LinkLost,
-    LinkRestored,
     RovParams,
-    RovSession,
-    Teleop,
 )
-
-VEHICLE_STEP_S = 0.1
-#: The simulated camera's grid (m) and how many encoded views a ROV keeps.
-CAMERA_GRID_M = 0.25
-ENCODED_CACHE = 256
-#: 10 trunks of 40 bytes: the MERBOTS GUI's packets setting converted to bytes.
-DEFAULT_IMAGE_BYTES = 398
 
 Trace = Callable[[dict[str, Any]], None]
 #: The bulk script's images: the largest an image may be (64 trunks).
@@ -81,152 +63,25 @@ class SimOptions:
     script: str = "mission"
 
 
-def _position(node: Node) -> Position:
-    return Position(node.pose.north_m, node.pose.east_m, node.pose.down_m)
+def _sim_rov(world: World, node: Node) -> SimRov:
+    """A ROV whose PDUs go straight onto the world's one link."""
+    profile, model = world.profile, world.channel.model
 
-
-class _Rov:
-    """One ROV: its session, vehicle and camera, and its modem on the link."""
-
-    def __init__(self, world: World, node: Node):
-        self.world = world
-        self.node = node
-        self.name = node.name
-        profile = world.profile
-        self.session = RovSession(
-            RovParams(
-                trunk_len=world.trunk_len,
-                report_recovery=profile.report_recovery,
-                hold_interval_s=world.channel.airtime(profile.rov_frame_max(world.trunk_len))
-                + world.channel.model.intrinsic_delay_ms / 1000,
-                pipelined=profile.pipelined,
-                burst_group=profile.burst_group(world.channel.model, world.trunk_len),
-                burst_interval_s=profile.burst_interval_s(world.channel.model, world.trunk_len),
-            ),
-            world.scheduler.now,
-        )
-        self.vehicle = Vehicle(_position(node), node.pose.yaw_deg)
-        self.camera = SeabedCamera(seed=world.options.seed * 100 + node.address)
-        self.settings = ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
-        self.goto_running = False
-        self.backtracking = False
-        #: The images (digest, time) the session may still hold, oldest first: it holds
-        #: at most two (in flight and queued), so older offers were delivered or
-        #: dropped. The camera grid can make two images in a row the same bytes.
-        self.offered: collections.deque[tuple[str, float]] = collections.deque(maxlen=2)
-        self._encoded: dict[tuple[object, ...], bytes] = {}
-        self._timer = world.scheduler.at(self.session.next_timer(), self._on_timer)
-        world.scheduler.after(VEHICLE_STEP_S, self._step)
-
-    def receive(self, packet: bytes) -> None:
-        now = self.world.scheduler.now
-        for payload in self.world.payloads(packet, self.node.address):
-            self._send(self.session.receive(payload, now))
-        self._handle_events()
-        self._reschedule()
-
-    def _send(self, pdus: list[bytes]) -> None:
-        """Hand the PDUs to the modem as one transmission (a burst packs several)."""
+    def send(pdus: list[bytes]) -> None:
         if pdus:
-            frames = [self.world.frame(pdu, self.node.address, 0) for pdu in pdus]
-            self.world.channel.send(self.name, *frames)
+            frames = [world.frame(pdu, node.address, 0) for pdu in pdus]
+            world.channel.send(node.name, *frames)
 
-    def _reschedule(self) -> None:
-        due = self.session.next_timer()
-        if due != self._timer.time:
-            self._timer.cancel()
-            self._timer = self.world.scheduler.at(due, self._on_timer)
-
-    def _on_timer(self) -> None:
-        self._send(self.session.handle_timer(self.world.scheduler.now))
-        self._handle_events()
-        self._timer = self.world.scheduler.at(
-            max(self.session.next_timer(), self.world.scheduler.now + 1e-3), self._on_timer
-        )
-
-    def _step(self) -> None:
-        now = self.world.scheduler.now
-        self.vehicle.step(VEHICLE_STEP_S)
-        if self.goto_running and self.vehicle.arrived():
-            self.goto_running = False
-            self.vehicle.go_to(None)
-            self.session.order_finished()
-        self.session.update_vehicle(
-            now,
-            position=self.vehicle.position,
-            heading_deg=self.vehicle.heading_deg,
-            armed=True,
-            mode=NavMode.GUIDED if self.goto_running else NavMode.STABILIZE,
-        )
-        self._handle_events()
-        if self.session.wants_image:
-            self._offer_image()
-        self.world.scheduler.after(VEHICLE_STEP_S, self._step)
-
-    def _handle_events(self) -> None:
-        for event in self.session.pop_events():
-            if isinstance(event, Teleop) and not (self.goto_running or self.backtracking):
-                self.vehicle.sticks = event.move
-            elif isinstance(event, Execute):
-                self._execute(event)
-            elif isinstance(event, CancelRunning):
-                self.goto_running = False
-                self.vehicle.go_to(None)
-            elif isinstance(event, LinkLost):
-                self.backtracking = True
-                self.vehicle.sticks = Move()
-                self.world.log({"event": "link_lost", "rov": self.name})
-            elif isinstance(event, Backtrack):
-                self.vehicle.go_to(event.target or self.vehicle.position)
-            elif isinstance(event, LinkRestored):
-                self.backtracking = False
-                if not self.goto_running:
-                    self.vehicle.go_to(None)
-                self.world.log({"event": "link_restored", "rov": self.name})
-
-    def _execute(self, event: Execute) -> None:
-        order = event.order
-        if isinstance(order, GoTo):
-            self.goto_running = True
-            self.vehicle.go_to(Position(order.x_m, order.y_m, order.z_m))
-        elif isinstance(order, ImageSettings):
-            self.settings = order
-
-    def _offer_image(self) -> None:
-        settings = self.settings
-        budget = self.session.image_budget(settings.size_bytes or DEFAULT_IMAGE_BYTES)
-        where = self.vehicle.position
-        # Views are taken on a grid of CAMERA_GRID_M: a vehicle swaying about one spot
-        # sees the same few views again, and encoding them once keeps an hour of
-        # simulation within seconds (DEBT takes ~10 ms an image).
-        key = (
-            round(where.north_m / CAMERA_GRID_M),
-            round(where.east_m / CAMERA_GRID_M),
-            round(where.down_m / CAMERA_GRID_M),
-            settings,
-            budget,
-        )
-        image = self._encoded.get(key)
-        if image is None:
-            x0, y0, x1, y1 = settings.roi
-            roi = [(x0, y0, x1, y1)] if settings.shift and x1 > x0 and y1 > y0 else None
-            grid = Position(*(k * CAMERA_GRID_M for k in key[:3]))
-            view = self.camera.capture(grid)
-            image = debt.encode(view, budget, roi=roi, roi_shift=settings.shift if roi else 0)
-            if len(self._encoded) >= ENCODED_CACHE:
-                self._encoded.pop(next(iter(self._encoded)))
-            self._encoded[key] = image
-        if self.session.offer_image(image):
-            self.offered.append((hashlib.sha1(image).hexdigest(), self.world.scheduler.now))
-
-    def delivered(self, image: bytes) -> float | None:
-        """When the image the operator just received was offered (None if unknown)."""
-        digest = hashlib.sha1(image).hexdigest()
-        for entry in self.offered:
-            if entry[0] == digest:
-                self.offered.remove(entry)
-                return entry[1]
-        return None
+    params = RovParams(
+        trunk_len=world.trunk_len,
+        report_recovery=profile.report_recovery,
+        hold_interval_s=world.channel.airtime(profile.rov_frame_max(world.trunk_len))
+        + model.intrinsic_delay_ms / 1000,
+        pipelined=profile.pipelined,
+        burst_group=profile.burst_group(model, world.trunk_len),
+        burst_interval_s=profile.burst_interval_s(model, world.trunk_len),
+    )
+    return SimRov(world.scheduler, node, params, seed=world.options.seed, send=send, log=world.log)
 
 
 @dataclass
@@ -258,7 +113,7 @@ class OperatorScript:
         self.world = world
 
     def start(self, rov: Node, session: OperatorSession) -> None:
-        home = _position(rov)
+        home = node_position(rov)
         t0 = self.world.scheduler.now
 
         def at(offset: float, action: Callable[[], None]) -> None:
@@ -344,7 +199,7 @@ class World:
             model = model.model_copy(update={"ber": options.ber})
         if self.profile.framing is Framing.PAPER and len(scenario.rovs) != 1:
             raise ConfigError("the paper profile's frames carry no address: one ROV only")
-        self.rovs: dict[str, _Rov] = {}
+        self.rovs: dict[str, SimRov] = {}
         self.channel = Channel(
             link.name,
             model,
@@ -359,7 +214,7 @@ class World:
         self.cycle_s = self.profile.cycle_s(model)
         self.trunk_len = self.profile.trunk(model)
         self.operator_name = operator.name
-        self.operator_position = _position(operator)
+        self.operator_position = node_position(operator)
         burst_reply_s, burst_gap_s = self.profile.burst_wait_s(model, self.trunk_len)
         params = OperatorParams(
             trunk_len=self.trunk_len,
@@ -373,7 +228,7 @@ class World:
         self.repaired = 0
         self._submitted: dict[tuple[str, int], float] = {}
         for node in scenario.rovs:
-            self.rovs[node.name] = _Rov(self, node)
+            self.rovs[node.name] = _sim_rov(self, node)
         script = OperatorScript(self)
         for node in scenario.rovs:
             script.start(node, self.sessions[node.name])
@@ -423,7 +278,8 @@ class World:
 
     def _deliver(self, receiver: str, sender: str, packet: bytes) -> None:
         if receiver != self.operator_name:
-            self.rovs[receiver].receive(packet)
+            rov = self.rovs[receiver]
+            rov.receive(self.payloads(packet, rov.node.address))
             return
         for payload in self.payloads(packet, 0):
             self.sessions[sender].receive(payload, self.scheduler.now)

@@ -1,0 +1,125 @@
+"""Multi-hop TDMA: on every link the master polls its slaves in turn, one exchange at a time.
+
+The end of a link nearer the operator is its master. It sends each slave in turn a
+poll: the next frame queued for that slave's subtree, or a bare poll (a frame with
+no payload) when none is. The slave answers every poll with exactly one frame: the
+next one it has toward the operator (its own RCP reply or one it forwards), or a
+bare reply. The master sends nothing else until the reply has arrived, or, if it was
+lost, until the longest time a reply can take (:func:`exchange_s`), so two
+transmissions of one link never overlap: no collisions by construction.
+
+A slave that had nothing to say and got nothing is polled again only after
+``idle_poll_s`` (unless a frame for it arrives first), so a fast optical link does
+not spin through thousands of empty exchanges a second.
+
+Sans-IO: :class:`Master` says whom to poll and until when to wait; the node builds
+the frames and moves the bytes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from umci.config import ModemModel
+from umci.stack.frame import frame_format
+
+#: Slack added to every wait, for the node's own processing.
+SLOT_MARGIN_S = 0.002
+#: The longest a slave with nothing to send waits for its next poll.
+IDLE_POLL_S = 0.25
+
+
+def airtime_s(model: ModemModel, frame_bytes: int) -> float:
+    """Seconds a frame of ``frame_bytes`` (plus the modem's terminator) is on the air."""
+    return (frame_bytes + model.terminator_bytes) * 8 / model.bit_rate_bps
+
+
+def exchange_s(model: ModemModel, poll_bytes: int, reply_bytes: int, distance_m: float) -> float:
+    """The longest a poll and its reply take, from handing the poll to the modem to the
+    reply's last byte: both airtimes, both modems' latency at its worst (intrinsic
+    delay and the jitter bound), propagation both ways, and a small margin."""
+    latency = 2 * (model.intrinsic_delay_ms + model.jitter_bound_ms) / 1000
+    propagation = 2 * model.propagation_ms_per_m * distance_m / 1000
+    air = airtime_s(model, poll_bytes) + airtime_s(model, reply_bytes)
+    return air + latency + propagation + SLOT_MARGIN_S
+
+
+def bare_frame_bytes() -> int:
+    """Bytes of a bare poll or reply: a ``umci`` frame with no payload."""
+    return frame_format("umci").size(0)
+
+
+@dataclass
+class Master:
+    """The polling order and the wait of one link's master."""
+
+    link: str
+    model: ModemModel
+    #: The slaves' addresses, in polling order.
+    slaves: Sequence[int]
+    #: Bytes of the largest frame a slave may send in reply.
+    reply_bytes_max: int
+    #: Distance bound for propagation (the link's range).
+    distance_m: float
+    polls: int = 0
+    replies: int = 0
+    timeouts: int = 0
+    #: The slave whose reply is awaited, and the time after which it is given up.
+    awaiting: int | None = None
+    deadline: float = 0.0
+    _turn: int = 0
+    #: When each slave may next be polled with nothing to carry.
+    _idle_until: dict[int, float] = field(default_factory=dict)
+
+    def slot_s(self, poll_bytes: int) -> float:
+        """How long an exchange with a poll of ``poll_bytes`` may take."""
+        return exchange_s(self.model, poll_bytes, self.reply_bytes_max, self.distance_m)
+
+    def round_s(self, poll_bytes: int) -> float:
+        """The longest a slave waits from the end of one of its exchanges to the end of
+        the next: the other slaves' slots or its idle wait, then its own slot."""
+        slot = self.slot_s(poll_bytes)
+        return max((len(self.slaves) - 1) * slot, IDLE_POLL_S) + slot
+
+    def next_slave(self, now: float, has_frame: Sequence[int]) -> int | None:
+        """Whom to poll now (None: nobody yet); ``has_frame`` lists slaves with a frame queued.
+
+        Slaves take turns; one with nothing queued is skipped while its idle wait runs.
+        """
+        if self.awaiting is not None:
+            return None
+        for k in range(len(self.slaves)):
+            slave = self.slaves[(self._turn + k) % len(self.slaves)]
+            if slave in has_frame or now >= self._idle_until.get(slave, 0.0):
+                self._turn = (self._turn + k + 1) % len(self.slaves)
+                return slave
+        return None
+
+    def polled(self, slave: int, now: float, poll_bytes: int) -> float:
+        """A poll of ``poll_bytes`` went to ``slave``: wait for its reply; returns the deadline."""
+        self.polls += 1
+        self.awaiting = slave
+        self.deadline = now + self.slot_s(poll_bytes)
+        return self.deadline
+
+    def heard(self, now: float, *, idle: bool) -> None:
+        """The awaited reply ended (whole or not); ``idle``: neither side carried a payload."""
+        if self.awaiting is None:
+            return
+        self.replies += 1
+        self._idle_until[self.awaiting] = now + IDLE_POLL_S if idle else now
+        self.awaiting = None
+
+    def expire(self, now: float) -> bool:
+        """The deadline passed without a reply: poll on. True if one was awaited."""
+        if self.awaiting is None or now < self.deadline:
+            return False
+        self.timeouts += 1
+        self._idle_until[self.awaiting] = now
+        self.awaiting = None
+        return True
+
+    def next_idle_time(self) -> float:
+        """When the first idle slave may be polled again."""
+        return min((self._idle_until.get(s, 0.0) for s in self.slaves), default=0.0)

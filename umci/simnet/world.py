@@ -18,22 +18,20 @@ import math
 import random
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from umci.config import Node, Scenario
 from umci.errors import ConfigError
 from umci.simnet import SCRIPTS
-from umci.simnet.channel import Channel, mean_std
+from umci.simnet.channel import Channel
+from umci.simnet.report import Recorder, direction_report
 from umci.simnet.rov import DEFAULT_IMAGE_BYTES, SimRov, node_position
 from umci.simnet.scheduler import Scheduler
 from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
 from umci.stack.operator_session import (
-    ImageDelivered,
     OperatorParams,
     OperatorSession,
-    OrderState,
-    OrderUpdate,
 )
 from umci.stack.orders import GoTo, ImageSettings, KeepOrientation, Move, NavMode
 from umci.stack.profile import PROFILES, Profile
@@ -82,20 +80,6 @@ def _sim_rov(world: World, node: Node) -> SimRov:
         burst_interval_s=profile.burst_interval_s(model, world.trunk_len),
     )
     return SimRov(world.scheduler, node, params, seed=world.options.seed, send=send, log=world.log)
-
-
-@dataclass
-class _RovRecord:
-    """What the operator side counts for one ROV."""
-
-    images: int = 0
-    image_bytes: int = 0
-    image_latency: list[float] = field(default_factory=list)
-    accepted: int = 0
-    done: int = 0
-    failed: int = 0
-    cancelled: int = 0
-    order_latency: list[float] = field(default_factory=list)
 
 
 class OperatorScript:
@@ -224,11 +208,10 @@ class World:
             compact_sticks=self.profile.compact_sticks,
         )
         self.sessions = {rov.name: OperatorSession(params) for rov in scenario.rovs}
-        self.records = {rov.name: _RovRecord() for rov in scenario.rovs}
         self.repaired = 0
-        self._submitted: dict[tuple[str, int], float] = {}
         for node in scenario.rovs:
             self.rovs[node.name] = _sim_rov(self, node)
+        self.recorder = Recorder(self.rovs, self.log)
         script = OperatorScript(self)
         for node in scenario.rovs:
             script.start(node, self.sessions[node.name])
@@ -286,34 +269,7 @@ class World:
         self._collect(sender)
 
     def _collect(self, name: str) -> None:
-        record = self.records[name]
-        for event in self.sessions[name].pop_events():
-            if isinstance(event, ImageDelivered):
-                record.images += 1
-                record.image_bytes += len(event.image)
-                offered = self.rovs[name].delivered(event.image)
-                if offered is not None:
-                    record.image_latency.append(event.time - offered)
-                self.log({"event": "image", "rov": name, "bytes": len(event.image)})
-            elif isinstance(event, OrderUpdate):
-                self._order(name, record, event)
-
-    def _order(self, name: str, record: _RovRecord, event: OrderUpdate) -> None:
-        key = (name, event.ticket)
-        if event.state is OrderState.QUEUED:
-            self._submitted[key] = event.time
-        elif event.state is OrderState.ACCEPTED:
-            record.accepted += 1
-        elif event.state is OrderState.DONE:
-            record.done += 1
-            record.order_latency.append(event.time - self._submitted.pop(key, event.time))
-        elif event.state is OrderState.FAILED:
-            record.failed += 1
-        elif event.state is OrderState.CANCELLED:
-            record.cancelled += 1
-        self.log({"event": "order", "rov": name, "ticket": event.ticket,
-                  "order": event.order.TYPE.label, "state": event.state.value,
-                  "reason": event.reason})  # fmt: skip
+        self.recorder.collect(name, self.sessions[name].pop_events())
 
     # --- running and reporting -------------------------------------------------------
 
@@ -325,41 +281,7 @@ class World:
 
     def report(self, wall_seconds: float) -> dict[str, Any]:
         duration = self.scheduler.now
-        links: dict[str, Any] = {}
-        for key, stats in self.channel.stats.items():
-            delay, jitter = mean_std(stats.delays)
-            gaps = [b - a for a, b in zip(stats.tx_starts, stats.tx_starts[1:], strict=False)]
-            iat, iat_std = mean_std(gaps)
-            links[key] = {
-                "throughput_bps": round(stats.bytes_received * 8 / duration, 2),
-                "delay_ms_mean": round(delay * 1000, 2),
-                "jitter_ms": round(jitter * 1000, 2),
-                "iat_ms_mean": round(iat * 1000, 2),
-                "iat_ms_std": round(iat_std * 1000, 2),
-                "frames_sent": stats.frames_sent,
-                "frames_received": stats.frames_received,
-                "lost": dict(stats.lost),
-            }
-        images, orders, recovery = {}, {}, {}
-        for name, record in self.records.items():
-            images[name] = {
-                "delivered": record.images,
-                "goodput_bps": round(record.image_bytes * 8 / duration, 2),
-                "latency_s_mean": round(mean_std(record.image_latency)[0], 3),
-            }
-            orders[name] = {
-                "accepted": record.accepted,
-                "done": record.done,
-                "latency_s_mean": round(mean_std(record.order_latency)[0], 3),
-                "failed": record.failed,
-                "cancelled": record.cancelled,
-            }
-            rec = self.rovs[name].session.recovery
-            recovery[name] = {
-                "losses": rec.losses,
-                "recovered": rec.recovered,
-                "time_lost_s": round(rec.time_lost_s, 2),
-            }
+        links = {k: direction_report(v, duration) for k, v in self.channel.stats.items()}
         return {
             "scenario": self.scenario.swarm,
             "profile": self.profile.name,
@@ -370,9 +292,7 @@ class World:
             "trunk_bytes": self.trunk_len,
             "frames_repaired": self.repaired,
             "links": links,
-            "images": images,
-            "orders": orders,
-            "recovery": recovery,
+            **self.recorder.sections(duration),
         }
 
 

@@ -40,5 +40,6 @@ MOVE_PDU_JSON: dict[str, Any] = {
     "rit": 0,
     "oid": 1,
     "clo": 0,
+    "pp": 0,
     "order": MOVE_ORDER_JSON,
 }

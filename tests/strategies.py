@@ -52,7 +52,7 @@ orders: st.SearchStrategy[Order] = st.one_of(
 )
 
 operator_pdus = st.builds(
-    OperatorPdu, orders, bits, st.booleans(), bits, st.booleans(), st.integers(0, 63)
+    OperatorPdu, orders, bits, st.booleans(), bits, st.booleans(), st.integers(0, 63), st.booleans()
 )
 
 statuses = st.builds(
@@ -69,6 +69,7 @@ statuses = st.builds(
     headings,
     angles,
     angles,
+    st.booleans(),
 )
 
 rov_pdus = st.builds(

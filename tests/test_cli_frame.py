@@ -23,6 +23,7 @@ STATUS_JSON = {
     "heading_deg": 270,
     "roll_deg": -5,
     "pitch_deg": 12,
+    "poll_echo": 0,
 }
 
 
@@ -120,7 +121,9 @@ def test_issue_example_json_encodes() -> None:
     )
     out = run_umci("frame", "encode", stdin=example)
     assert out.returncode == 0, out.stderr
-    assert decode(out.stdout.strip()) == json.loads(example)
+    expected = json.loads(example)
+    expected["pdu"]["pp"] = 0  # a field added since: the poll parity, 0 when not given
+    assert decode(out.stdout.strip()) == expected
 
 
 @pytest.mark.parametrize(

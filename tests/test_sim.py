@@ -76,9 +76,9 @@ def test_bit_errors_are_counted_and_cost_throughput() -> None:
     assert up_noisy["throughput_bps"] < up_clean["throughput_bps"]
 
 
-def test_multi_hop_scenarios_are_refused_with_a_reason() -> None:
-    with pytest.raises(ConfigError, match="several hops"):
-        simulate(config.load_default(), SimOptions(duration_s=1))
+def test_the_paper_profile_cannot_relay() -> None:
+    with pytest.raises(ConfigError, match="carry no addresses"):
+        simulate(config.load_default(), SimOptions(duration_s=1, profile="paper"))
 
 
 def test_umci_sim_command(tmp_path) -> None:  # type: ignore[no-untyped-def]

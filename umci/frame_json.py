@@ -4,14 +4,14 @@ The object names are part of UMCI's interface (scripts parse them)::
 
     {"framing": "umci", "src": 0, "dst": 3, "length": 7, "crc_ok": true,
      "direction": "op2rov",
-     "pdu": {"eisn": 0, "ic": 0, "rit": 0, "oid": 1, "clo": 0,
+     "pdu": {"eisn": 0, "ic": 0, "rit": 0, "oid": 1, "clo": 0, "pp": 0,
              "order": {"type": "move", "x": 10, "y": -20, "z": 0, "r": 5,
                        "arm": true, "disarm": false, "mode": "stabilize"}}}
 
 The ``dcmac`` framing (the original multi-node MAC, :mod:`umci.stack.dcmac`) has a
 ``"mac"`` object instead of a PDU: ``{"type": "rts", "ack_mask": 0, "size_bytes": 58}``.
 
-Single header bits (EISN, IC, OID, CLO, FT, LT, ISN, CI, EOID) are 0/1; flags with a
+Single header bits (EISN, IC, OID, CLO, PP, FT, LT, ISN, CI, EOID, poll echo) are 0/1; flags with a
 meaning of their own (arm, mono, ready, ...) are booleans. Only the ``umci`` and
 ``dcmac`` framings have ``src``/``dst``. A frame with no payload (a bare poll) has
 ``"pdu": null``. A frame whose payload is not a valid PDU has ``"pdu": null`` and an
@@ -89,6 +89,7 @@ def operator_pdu_to_json(pdu: OperatorPdu) -> dict[str, Any]:
         "rit": pdu.rit,
         "oid": pdu.oid,
         "clo": int(pdu.clo),
+        "pp": int(pdu.pp),
         "order": order_to_json(pdu.order),
     }
 
@@ -108,6 +109,7 @@ def status_to_json(status: RovStatus) -> dict[str, Any]:
         "heading_deg": status.heading_deg,
         "roll_deg": status.roll_deg,
         "pitch_deg": status.pitch_deg,
+        "poll_echo": int(status.poll_echo),
     }
 
 
@@ -317,6 +319,7 @@ class _OperatorPduJ(_Strict):
     rit: int = 0
     oid: int = 0
     clo: int = 0
+    pp: int = 0
     order: _OrderJ
 
 
@@ -333,6 +336,7 @@ class _StatusJ(_Strict):
     heading_deg: int = 0
     roll_deg: int = 0
     pitch_deg: int = 0
+    poll_echo: int = 0
 
 
 class _RovPduJ(_Strict):
@@ -419,6 +423,7 @@ def _payload_from_json(pdu: dict[str, Any], direction: str | None) -> bytes:
                 order=_order_from_json(op.order),
                 oid=op.oid,
                 clo=bool(op.clo),
+                pp=bool(op.pp),
                 eisn=op.eisn,
                 ic=bool(op.ic),
                 rit=op.rit,
@@ -429,7 +434,7 @@ def _payload_from_json(pdu: dict[str, Any], direction: str | None) -> bytes:
     trunk = _hex(rov.trunk_hex, "pdu.trunk_hex")
     status = None if s is None else RovStatus(
         s.ready, s.eoid, s.loc, s.hold_heading, s.armed, NavMode[s.mode.upper()],
-        s.x_m, s.y_m, s.z_m, s.heading_deg, s.roll_deg, s.pitch_deg,
+        s.x_m, s.y_m, s.z_m, s.heading_deg, s.roll_deg, s.pitch_deg, bool(s.poll_echo),
     )  # fmt: skip
     return encode_rov_pdu(
         RovPdu(

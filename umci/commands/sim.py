@@ -93,10 +93,10 @@ def run(args: argparse.Namespace) -> int:
 
 def summary(report: dict[str, Any]) -> str:
     """The report as a few readable lines."""
+    cycle = f", cycle {report['cycle_ms']:g} ms" if "cycle_ms" in report else ""
     lines = [
         f"{report['scenario']} ({report['profile']} profile, seed {report['seed']}): "
-        f"{report['sim_seconds']:g} s simulated in {report['wall_seconds']:g} s, "
-        f"cycle {report['cycle_ms']:g} ms"
+        f"{report['sim_seconds']:g} s simulated in {report['wall_seconds']:g} s{cycle}"
     ]
     for name, link in report["links"].items():
         lost = ", ".join(f"{k} {v}" for k, v in link["lost"].items() if v) or "none lost"
@@ -113,5 +113,11 @@ def summary(report: dict[str, Any]) -> str:
             f"{orders['done']} done / {orders['accepted']} accepted / {orders['failed']} "
             f"failed, link lost {rec['losses']}x ({rec['time_lost_s']:g} s), recovered "
             f"{rec['recovered']}x"
+        )
+    for name, rov in report.get("rovs", {}).items():
+        lines.append(
+            f"  {name} ({rov['hops']} hops): status every {rov['status_interval_s_mean']:g} s "
+            f"(max {rov['status_interval_s_max']:g}, bound {rov['status_interval_bound_s']:g}), "
+            f"commands in {rov['command_delay_ms_mean']:g} ms"
         )
     return "\n".join(lines)

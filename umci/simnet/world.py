@@ -171,13 +171,12 @@ class World:
         self.profile: Profile = PROFILES[options.profile]
         self.scheduler = Scheduler()
         operator = scenario.operator
-        links = scenario.links_of(operator.name)
-        if len(links) != 1 or any(scenario.hops(r.name) != 1 for r in scenario.rovs):
+        if not is_one_link(scenario):
             raise ConfigError(
-                f"{scenario.swarm}: this simulator runs one link from the operator to its "
-                "ROVs; relays and several hops come with the multi-robot issue"
+                f"{scenario.swarm}: relays and several hops run in the multi-hop world "
+                "(umci.simnet.swarm); this one runs one link"
             )
-        link = links[0]
+        link = scenario.links_of(operator.name)[0]
         model = scenario.modem_of(link.name)
         if options.ber is not None:
             model = model.model_copy(update={"ber": options.ber})
@@ -297,5 +296,19 @@ class World:
 
 
 def simulate(scenario: Scenario, options: SimOptions) -> dict[str, Any]:
-    """Run ``scenario`` for ``options.duration_s`` of virtual time; return the report."""
-    return World(scenario, options).run()
+    """Run ``scenario`` for ``options.duration_s`` of virtual time; return the report.
+
+    A scenario whose ROVs all sit on the operator's one link runs in :class:`World`
+    (the operator's cycle is the TDMA); any other in the multi-hop world.
+    """
+    if is_one_link(scenario):
+        return World(scenario, options).run()
+    from umci.simnet.swarm import SwarmWorld
+
+    return SwarmWorld(scenario, options).run()
+
+
+def is_one_link(scenario: Scenario) -> bool:
+    """Whether every ROV is on the operator's one link (the MERBOTS experiment)."""
+    links = scenario.links_of(scenario.operator.name)
+    return len(links) == 1 and all(scenario.hops(r.name) == 1 for r in scenario.rovs)

@@ -35,11 +35,22 @@ def airtime_s(model: ModemModel, frame_bytes: int) -> float:
     return (frame_bytes + model.terminator_bytes) * 8 / model.bit_rate_bps
 
 
-def exchange_s(model: ModemModel, poll_bytes: int, reply_bytes: int, distance_m: float) -> float:
+def exchange_s(
+    model: ModemModel,
+    poll_bytes: int,
+    reply_bytes: int,
+    distance_m: float,
+    *,
+    worst: bool = True,
+) -> float:
     """The longest a poll and its reply take, from handing the poll to the modem to the
     reply's last byte: both airtimes, both modems' latency at its worst (intrinsic
-    delay and the jitter bound), propagation both ways, and a small margin."""
-    latency = 2 * (model.intrinsic_delay_ms + model.jitter_bound_ms) / 1000
+    delay and the jitter bound), propagation both ways, and a small margin.
+
+    ``worst=False`` gives the typical exchange instead: latency without jitter.
+    """
+    jitter = model.jitter_bound_ms if worst else 0.0
+    latency = 2 * (model.intrinsic_delay_ms + jitter) / 1000
     propagation = 2 * model.propagation_ms_per_m * distance_m / 1000
     air = airtime_s(model, poll_bytes) + airtime_s(model, reply_bytes)
     return air + latency + propagation + SLOT_MARGIN_S
@@ -72,14 +83,16 @@ class Master:
     #: When each slave may next be polled with nothing to carry.
     _idle_until: dict[int, float] = field(default_factory=dict)
 
-    def slot_s(self, poll_bytes: int) -> float:
-        """How long an exchange with a poll of ``poll_bytes`` may take."""
-        return exchange_s(self.model, poll_bytes, self.reply_bytes_max, self.distance_m)
+    def slot_s(self, poll_bytes: int, distance_m: float | None = None) -> float:
+        """How long an exchange with a poll of ``poll_bytes`` may take (at the link's
+        range, or at ``distance_m``)."""
+        distance = self.distance_m if distance_m is None else distance_m
+        return exchange_s(self.model, poll_bytes, self.reply_bytes_max, distance)
 
-    def round_s(self, poll_bytes: int) -> float:
+    def round_s(self, poll_bytes: int, distance_m: float | None = None) -> float:
         """The longest a slave waits from the end of one of its exchanges to the end of
         the next: the other slaves' slots or its idle wait, then its own slot."""
-        slot = self.slot_s(poll_bytes)
+        slot = self.slot_s(poll_bytes, distance_m)
         return max((len(self.slaves) - 1) * slot, IDLE_POLL_S) + slot
 
     def next_slave(self, now: float, has_frame: Sequence[int]) -> int | None:

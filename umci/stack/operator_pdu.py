@@ -4,8 +4,12 @@
 
     byte 0   EISN:1 | IC:1 | RIT:6      expected image sequence bit, "image cancel seen",
                                         requested image trunk (lowest one missing)
-    byte 1   OID:1 | CLO:1 | -:2 | OT:4 order id bit, cancel last order, order type
+    byte 1   OID:1 | CLO:1 | PP:1 | -:1 | OT:4   order id bit, cancel last order, poll
+                                                 parity, order type
     byte 2.. order body (0..8 bytes, by OT; see :mod:`umci.stack.orders`)
+
+``PP`` (unused and 0 in the original) toggles with every PDU the operator sends a
+ROV; the ROV's status echoes it (``PE``), so a reply to an older poll is told apart.
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ from umci.stack.orders import NoOrder, Order, OrderType, decode_order, encode_or
 
 IMAGE_FLAGS = Layout("image_flags", [Field("eisn", 1), flag("ic"), Field("rit", 6)])
 ORDER_CONTROL = Layout(
-    "control", [Field("oid", 1), flag("clo"), reserved(2), Field("ot", 4, hi=max(OrderType))]
+    "control",
+    [Field("oid", 1), flag("clo"), flag("pp"), reserved(1), Field("ot", 4, hi=max(OrderType))],
 )
 HEADER_SIZE = IMAGE_FLAGS.size + ORDER_CONTROL.size
 
@@ -33,6 +38,8 @@ class OperatorPdu:
     eisn: int = 0
     ic: bool = False
     rit: int = 0
+    #: Poll parity: toggles with every PDU; the reply's status echoes it.
+    pp: bool = False
 
 
 def encode_operator_pdu(pdu: OperatorPdu) -> bytes:
@@ -40,7 +47,7 @@ def encode_operator_pdu(pdu: OperatorPdu) -> bytes:
     body = encode_order(pdu.order)
     return (
         IMAGE_FLAGS.pack({"eisn": pdu.eisn, "ic": pdu.ic, "rit": pdu.rit})
-        + ORDER_CONTROL.pack({"oid": pdu.oid, "clo": pdu.clo, "ot": pdu.order.TYPE})
+        + ORDER_CONTROL.pack({"oid": pdu.oid, "clo": pdu.clo, "pp": pdu.pp, "ot": pdu.order.TYPE})
         + body
     )
 
@@ -63,4 +70,5 @@ def decode_operator_pdu(data: bytes) -> OperatorPdu:
         eisn=flags["eisn"],
         ic=bool(flags["ic"]),
         rit=flags["rit"],
+        pp=bool(control["pp"]),
     )

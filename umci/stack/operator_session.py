@@ -167,6 +167,9 @@ class OperatorSession:
         self.bursts = 0
         # The highest trunk index the burst in progress has brought.
         self._burst_seen = -1
+        # The poll parity of the last PDU, and whether a status has echoed it.
+        self._pp = False
+        self._answered = True
 
     # --- commands from clients ----------------------------------------------------
 
@@ -201,6 +204,12 @@ class OperatorSession:
             ticket.cancel_requested = True
 
     # --- the link ------------------------------------------------------------------
+
+    @property
+    def answered(self) -> bool:
+        """A status has answered the last PDU (its poll echo matched): a self-clocked
+        link may send the next one. A reply to an older PDU does not count."""
+        return self._answered
 
     @property
     def silent(self) -> bool:
@@ -252,6 +261,7 @@ class OperatorSession:
         except DecodeError:
             return
         if pdu.status is not None:
+            self._answered |= pdu.status.poll_echo == self._pp
             self.status = pdu.status
             self._events.append(StatusReceived(pdu.status, pdu.recovered, now))
             self._orders_from(pdu.status, now)
@@ -299,7 +309,10 @@ class OperatorSession:
         return move
 
     def _pdu(self, order: Order, oid: int, *, clo: bool = False) -> OperatorPdu:
-        """A PDU with this session's image flags: RIT asks for the lowest missing trunk."""
+        """A PDU with this session's image flags (RIT asks for the lowest missing trunk)
+        and the next poll parity."""
+        self._pp = not self._pp
+        self._answered = False
         return OperatorPdu(
             order=order,
             oid=oid,
@@ -307,6 +320,7 @@ class OperatorSession:
             eisn=self._eisn,
             ic=self._ic,
             rit=min(self._image.lowest_missing, 63),
+            pp=self._pp,
         )
 
     def _orders_from(self, status: RovStatus, now: float) -> None:

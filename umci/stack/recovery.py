@@ -96,7 +96,9 @@ class Recovery:
         self._suspended_until = max(self._suspended_until, until)
 
     def next_timer(self) -> float:
-        """When the link will count as lost if nothing is heard."""
+        """When the link will count as lost if nothing is heard (never, once it is lost)."""
+        if self.state is LinkState.LOST:
+            return math.inf
         return max(self.last_heard, self._suspended_until) + self.params.timeout_s
 
     def check(self, now: float) -> bool:

@@ -284,6 +284,7 @@ class RovSession:
             self._events.append(LinkRestored(now))
             # Flag the replies of the next heartbeat period, so a lost reply cannot hide it.
             self._recovered_until = now + self.params.recovery.timeout_s
+        self.status = replace(self.status, poll_echo=pdu.pp)
         self._images_from(pdu)
         self._orders_from(pdu, now)
         self.replies += 1

@@ -6,7 +6,11 @@
                                                       cancelled, holding heading, armed, mode
     bytes 1..6  X, Y, Z: int16 little endian, centimetres, NED (north, east, down)
     bytes 7..11 heading:9 (degrees 0..360) | roll:13 | pitch:13 (two's complement
-                degrees) | 5 unused bits, one MSB-first bitstream
+                degrees) | PE:1 | 4 unused bits, one MSB-first bitstream
+
+``PE`` (poll echo, unused and 0 in the original) repeats the ``PP`` bit of the
+operator PDU this status answers, so an operator that polled again before a late
+reply arrived can tell that reply from the answer to its latest poll.
 
 The original sign-extends the 13-bit angles with the wrong mask; here the layout's
 signed fields are sign-extended over their whole range.
@@ -36,7 +40,8 @@ STATUS = Layout(
         Field("heading_deg", 9, hi=HEADING_MAX_DEG),
         Field("roll_deg", 13, signed=True, lo=-ANGLE_LIMIT_DEG, hi=ANGLE_LIMIT_DEG),
         Field("pitch_deg", 13, signed=True, lo=-ANGLE_LIMIT_DEG, hi=ANGLE_LIMIT_DEG),
-        reserved(5),
+        flag("poll_echo"),
+        reserved(4),
     ],
 )
 STATUS_SIZE = STATUS.size
@@ -58,6 +63,8 @@ class RovStatus:
     heading_deg: int = 0
     roll_deg: int = 0
     pitch_deg: int = 0
+    #: The PP bit of the operator PDU this status answers.
+    poll_echo: bool = False
 
 
 def encode_status(status: RovStatus) -> bytes:
@@ -76,6 +83,7 @@ def encode_status(status: RovStatus) -> bytes:
             "heading_deg": status.heading_deg,
             "roll_deg": status.roll_deg,
             "pitch_deg": status.pitch_deg,
+            "poll_echo": status.poll_echo,
         }
     )
 
@@ -96,4 +104,5 @@ def decode_status(data: bytes, offset: int = 0) -> RovStatus:
         heading_deg=v["heading_deg"],
         roll_deg=v["roll_deg"],
         pitch_deg=v["pitch_deg"],
+        poll_echo=bool(v["poll_echo"]),
     )

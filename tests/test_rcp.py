@@ -275,14 +275,26 @@ def test_link_loss_starts_backtracking_and_the_operator_sees_the_recovery() -> N
 def test_breadcrumbs_are_popped_when_reached(tolerance: float) -> None:
     rec = Recovery(RecoveryParams(tolerance_m=tolerance), now=0.0)
     for t in range(9):
+        rec.heard_operator(t - 0.5)
         rec.update(float(t), Position(float(t), 0.0, 0.0))
     assert rec.crumbs == 5  # one every 2 s: t = 0, 2, 4, 6, 8
-    assert rec.check(8.0 + 5.0)
+    assert rec.check(7.5 + 5.0)
     assert rec.update(13.0, Position(8.0, 0.0, 0.0)) == Position(6.0, 0.0, 0.0)
     assert rec.update(14.0, Position(6.0 + tolerance / 2, 0.0, 0.0)) == Position(4.0, 0.0, 0.0)
     assert rec.heard_operator(15.0)
-    assert rec.time_lost_s == pytest.approx(2.0)
+    assert rec.time_lost_s == pytest.approx(2.5)  # lost at 12.5, heard at 15
     assert rec.update(16.0, Position(4.0, 0.0, 0.0)) is None
+
+
+def test_no_breadcrumb_where_the_operator_was_not_heard_since_the_last() -> None:
+    rec = Recovery(RecoveryParams(), now=0.0)
+    rec.update(0.0, Position(0.0, 0.0, 0.0))
+    rec.heard_operator(1.0)
+    for t in range(2, 12):  # silent: the ROV may already be out of range
+        rec.update(float(t), Position(float(t), 0.0, 0.0))
+    assert rec.crumbs == 2  # t = 0, and t = 2 after the PDU at 1; none after
+    assert rec.check(6.0)
+    assert rec.update(12.0, Position(11.0, 0.0, 0.0)) == Position(2.0, 0.0, 0.0)
 
 
 def test_pipelined_poll_sends_new_trunks_while_the_operator_has_not_seen_the_last() -> None:

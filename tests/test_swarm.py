@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Callable
 from typing import Any
 
 import pytest
@@ -65,3 +67,66 @@ def test_same_seed_same_multi_hop_report() -> None:
     for run in runs:
         run.pop("wall_seconds")
     assert runs[0] == runs[1]
+
+
+def test_no_two_transmissions_of_a_link_overlap() -> None:
+    events: list[dict[str, Any]] = []
+    simulate(TWINBOT, SimOptions(duration_s=300, seed=2, trace=events.append))
+    by_link: dict[str, list[tuple[float, float]]] = {}
+    for e in events:
+        if e["event"] == "tx":
+            model = TWINBOT.modem_of(e["link"])
+            end = e["t"] + e["bytes"] * 8 / model.bit_rate_bps
+            by_link.setdefault(e["link"], []).append((e["t"], end))
+    assert set(by_link) == {"ac0", "rf1", "vlc1", "rf2"}
+    for link, spans in by_link.items():
+        spans.sort()
+        overlaps = [(a, b) for a, b in itertools.pairwise(spans) if b[0] < a[1]]
+        assert overlaps == [], link
+
+
+def test_the_operators_broadcast_reaches_every_rov_once() -> None:
+    from umci.simnet.swarm import SwarmWorld
+    from umci.stack.frame import BROADCAST_ADDRESS, Frame
+    from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
+
+    world = SwarmWorld(TWINBOT, SimOptions(duration_s=60, seed=1))
+    heard: dict[str, int] = {}
+    pdu = encode_operator_pdu(OperatorPdu(rit=33))  # a PDU no session sends now
+    for name, node in world.nodes.items():
+        if node.rov is not None:
+            receive = node.rov.receive
+
+            def counting(
+                payloads: list[bytes],
+                name: str = name,
+                receive: Callable[[list[bytes]], None] = receive,
+            ) -> None:
+                heard[name] = heard.get(name, 0) + payloads.count(pdu)
+                receive(payloads)
+
+            node.rov.receive = counting  # type: ignore[method-assign]
+    world._forward(world.nodes["operator"], Frame(pdu, 0, BROADCAST_ADDRESS))
+    world.run()
+    assert heard == {r.name: 1 for r in TWINBOT.rovs}
+
+
+def test_turbid_water_shortens_the_optical_link() -> None:
+    vlc = config.MODEM_CATALOGUE["vlc"]
+    assert vlc.effective_max_range_m == vlc.max_range_m
+    murky = vlc.model_copy(update={"turbidity_ntu": 2.25})
+    assert murky.effective_max_range_m == pytest.approx(vlc.max_range_m / 10)
+    text = config.packaged_text("twinbot").replace(
+        "modems: {}", "modems:\n  vlc: {turbidity_ntu: 2.25}"
+    )
+    report = simulate(config.parse_scenario(text), SimOptions(duration_s=120, seed=1))
+    # iv1 and iv2 are 2 m apart: out of a 2 m range once they move, so frames are lost.
+    assert report["links"]["iv1->iv2"]["lost"]["range"] > 0
+
+
+def test_messages_on_acknowledgements_shrink_the_trunk_to_the_modems_64_bytes() -> None:
+    text = config.packaged_text("twinbot").replace("modem: s2cr-burst", "modem: s2cr-ack")
+    report = simulate(config.parse_scenario(text), SimOptions(duration_s=300, seed=1))
+    assert report["trunk_bytes"] == 64 - 14
+    assert all(entry["collisions"] == 0 for entry in report["links"].values())
+    assert report["rovs"]["relay"]["status_interval_s_mean"] > 20  # 100 bit/s is slow

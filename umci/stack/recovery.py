@@ -113,12 +113,19 @@ class Recovery:
     def update(self, now: float, position: Position) -> Position | None:
         """Record the ROV's position; while lost, return the breadcrumb to head for.
 
-        While the link is up, a breadcrumb is dropped every ``crumb_interval_s``. While
-        lost, reached breadcrumbs are popped (within ``tolerance_m`` per axis) and the
-        newest one left is the goal; None when the link is up or no crumb is left.
+        While the link is up, a breadcrumb is dropped every ``crumb_interval_s``, but
+        only where the operator has been heard since the last one: between the last PDU
+        and the heartbeat timeout the ROV may already be out of range, and a crumb laid
+        there would lead it back to a place the link does not reach (with a status
+        every few seconds, as through a relay, that is most of the timeout). While lost,
+        reached breadcrumbs are popped (within ``tolerance_m`` per axis) and the newest
+        one left is the goal; None when the link is up or no crumb is left.
         """
         if self.state is LinkState.UP:
-            due = self._last_crumb is None or now - self._last_crumb >= self.params.crumb_interval_s
+            last = self._last_crumb
+            due = last is None or (
+                now - last >= self.params.crumb_interval_s and self.last_heard > last
+            )
             if due:
                 self._crumbs.append(position)
                 self._last_crumb = now

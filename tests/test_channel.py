@@ -176,3 +176,24 @@ def test_split_packet_finds_each_frame_and_repairs_only_where_one_is_due() -> No
         decode_frame(frames[0]),
         decode_frame(frames[2]),
     ]
+
+
+def test_a_modem_with_its_own_mac_waits_for_a_quiet_medium() -> None:
+    where = {"a": Position(0, 0, 0), "b": Position(150, 0, 0), "c": Position(300, 0, 0)}
+    for own_mac, collisions in ((False, 1), (True, 0)):
+        model = MODEM_CATALOGUE["s2cr-burst"].model_copy(
+            update={"own_mac": own_mac, "jitter_ms": 0.0}
+        )
+        sched, channel, got, _ = make(model, positions=where)
+        channel.send("a", frame(40))
+        channel.send("c", frame(40))  # both at once: only D-MAC keeps them apart at b
+        sched.run(20)
+        assert (
+            channel.stats["a->b"].lost["collision"] + channel.stats["c->b"].lost["collision"]
+            == 2 * collisions
+        )
+        if own_mac:
+            arrivals = sorted(t for t, receiver, *_ in got if receiver == "b")
+            assert len(arrivals) == 2
+            # c waited until a's frame had reached everyone (300 m at 0.67 ms/m).
+            assert arrivals[1] - arrivals[0] >= 40 * 8 / 1620 + 0.15 - 1e-9

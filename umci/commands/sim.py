@@ -20,10 +20,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description=(
             "Run the operator, its ROVs, their modems, vehicles and cameras in one process "
             "on a virtual clock: an hour of a 1.9 kbit/s link takes seconds, and the same "
-            "scenario and seed give the same report. The operator follows a script "
-            "(sticks, image settings, GoTo orders, a cancel, a drive out of range that "
-            "link-loss recovery must undo). Prints a summary, or one JSON object with "
-            "--json."
+            "scenario and seed give the same report. A scenario with relays and several "
+            "hops (TWINBOT) runs over its routes and the TDMA of every link. The operator "
+            "follows a script (sticks, image settings, GoTo orders, a cancel, a drive out "
+            "of range that link-loss recovery must undo). Prints a summary, or one JSON "
+            "object with --json."
         ),
     )
     parser.add_argument(
@@ -54,7 +55,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default="mission",
         help="mission: orders, images and a drive out of range; teleop: sticks and images "
         "only (the conditions of the paper's Table 4); bulk: the largest images in "
-        "bulk-image mode (image bursts), the channel given to images",
+        "bulk-image mode (image bursts), the channel given to images; multi-hop "
+        "scenarios run mission (TWINBOT: formation GoTo, heading hold, images from all) "
+        "or relay-loss (a relay drives out of its upstream link's range)",
     )
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     parser.add_argument(

@@ -166,6 +166,10 @@ class World:
             raise ConfigError(f"unknown profile {options.profile!r}: {', '.join(PROFILES)}")
         if options.script not in SCRIPTS:
             raise ConfigError(f"unknown script {options.script!r}: {', '.join(SCRIPTS)}")
+        if options.script == "relay-loss":
+            raise ConfigError(
+                f"{scenario.swarm} has no relay: relay-loss is for multi-hop scenarios"
+            )
         self.scenario = scenario
         self.options = options
         self.profile: Profile = PROFILES[options.profile]

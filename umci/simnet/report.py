@@ -105,6 +105,19 @@ class Recorder:
         return {"images": images, "orders": orders, "recovery": recovery}
 
 
+def run_header(
+    scenario: str, profile: str, seed: int, duration: float, wall_seconds: float
+) -> dict[str, Any]:
+    """The report's first fields: what ran, how long, how fast."""
+    return {
+        "scenario": scenario,
+        "profile": profile,
+        "seed": seed,
+        "sim_seconds": round(duration, 3),
+        "wall_seconds": round(wall_seconds, 3),
+    }
+
+
 def direction_report(stats: DirectionStats, duration: float) -> dict[str, Any]:
     """One ``"<from>-><to>"`` entry of the report's ``links``."""
     delay, jitter = mean_std(stats.delays)

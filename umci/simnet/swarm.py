@@ -27,7 +27,7 @@ from typing import Any
 from umci.config import Link, ModemModel, Node, Scenario
 from umci.errors import ConfigError
 from umci.simnet.channel import Channel, mean_std
-from umci.simnet.report import Recorder, direction_report
+from umci.simnet.report import Recorder, direction_report, run_header
 from umci.simnet.rov import SimRov, node_position
 from umci.simnet.scheduler import Scheduler, Timer
 from umci.simnet.swarm_script import SwarmScript
@@ -443,11 +443,9 @@ class SwarmWorld:
                 "images_delivered": sections["images"][rov.name]["delivered"],
             }
         return {
-            "scenario": self.scenario.swarm,
-            "profile": self.profile.name,
-            "seed": self.options.seed,
-            "sim_seconds": round(duration, 3),
-            "wall_seconds": round(wall_seconds, 3),
+            **run_header(
+                self.scenario.swarm, self.profile.name, self.options.seed, duration, wall_seconds
+            ),
             "trunk_bytes": min(self.trunk.values()),
             "frames_repaired": self.repaired,
             "links": links,

@@ -25,7 +25,7 @@ from umci.config import Node, Scenario
 from umci.errors import ConfigError
 from umci.simnet import SCRIPTS
 from umci.simnet.channel import Channel
-from umci.simnet.report import Recorder, direction_report
+from umci.simnet.report import Recorder, direction_report, run_header
 from umci.simnet.rov import DEFAULT_IMAGE_BYTES, SimRov, node_position
 from umci.simnet.scheduler import Scheduler
 from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
@@ -286,11 +286,9 @@ class World:
         duration = self.scheduler.now
         links = {k: direction_report(v, duration) for k, v in self.channel.stats.items()}
         return {
-            "scenario": self.scenario.swarm,
-            "profile": self.profile.name,
-            "seed": self.options.seed,
-            "sim_seconds": round(duration, 3),
-            "wall_seconds": round(wall_seconds, 3),
+            **run_header(
+                self.scenario.swarm, self.profile.name, self.options.seed, duration, wall_seconds
+            ),
             "cycle_ms": round(self.cycle_s * 1000, 2),
             "trunk_bytes": self.trunk_len,
             "frames_repaired": self.repaired,

@@ -18,6 +18,8 @@ def test_every_key_builds_and_parses_back() -> None:
         (keys.rov_image("twinbot", 14), keys.KeyKind.ROV_IMAGE),
         (keys.rov_cmd("twinbot", 1, keys.Command.GOTO), keys.KeyKind.ROV_CMD),
         (keys.simnet_events("twinbot"), keys.KeyKind.SIMNET_EVENTS),
+        (keys.simnet_air("twinbot", "rf1", "iv1"), keys.KeyKind.SIMNET_FRAME),
+        (keys.simnet_heard("twinbot", "rf1", "iv1"), keys.KeyKind.SIMNET_FRAME),
     ]
     for key, kind in cases:
         assert key.startswith("umci/twinbot/")
@@ -31,6 +33,10 @@ def test_parsed_fields() -> None:
     p = keys.parse("umci/twinbot/iv1/gpli/rf1/rx")
     assert p == keys.ParsedKey(
         keys.KeyKind.GPLI, "twinbot", node="iv1", link="rf1", stream=keys.GpliStream.RX
+    )
+    p = keys.parse(keys.simnet_heard("twinbot", "vlc1", "iv2"))
+    assert p == keys.ParsedKey(
+        keys.KeyKind.SIMNET_FRAME, "twinbot", node="iv2", link="vlc1", water=keys.WaterStream.HEARD
     )
     p = keys.parse(keys.rov_cmd("twinbot", 7, keys.Command.CANCEL))
     assert p is not None
@@ -47,6 +53,7 @@ def test_parsed_fields() -> None:
         "umci/twinbot/rov/3/cmd/selfdestruct",
         "umci/twinbot/iv1/gpli/rf1/bogus",
         "umci/twinbot/iv1/nav",
+        "umci/twinbot/simnet/rf1/iv1/sent",
     ],
 )
 def test_foreign_keys_are_not_parsed(key: str) -> None:

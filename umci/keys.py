@@ -17,6 +17,13 @@ address in decimal)::
     umci/<swarm>/rov/<addr>/image           latest image received by the operator (msgpack)
     umci/<swarm>/rov/<addr>/cmd/<command>   commands from clients to the operator agent
     umci/<swarm>/simnet/events              channel events of the simulated media (msgpack)
+    umci/<swarm>/simnet/alive               liveliness token of the channel service
+    umci/<swarm>/simnet/<link>/<node>/air   frames a node's simulated modem sends (bytes)
+    umci/<swarm>/simnet/<link>/<node>/heard frames it receives from the simulated water
+
+The ``simnet/<link>/<node>`` keys are the simulated water's side of a modem: the
+``sim`` link plugin and the modem emulators put on ``air`` what the node's modem
+would transmit, and the channel service answers on ``heard`` with what reaches it.
 """
 
 from __future__ import annotations
@@ -66,6 +73,14 @@ class KeyKind(str, enum.Enum):
     ROV_IMAGE = "rov_image"
     ROV_CMD = "rov_cmd"
     SIMNET_EVENTS = "simnet_events"
+    SIMNET_FRAME = "simnet_frame"
+
+
+class WaterStream(str, enum.Enum):
+    """The two keys of a simulated modem on the channel service's side."""
+
+    AIR = "air"
+    HEARD = "heard"
 
 
 def check_name(name: str, what: str = "name") -> str:
@@ -130,6 +145,16 @@ def nav_pose(swarm: str, node: str) -> str:
     return f"{swarm_prefix(swarm)}/{check_name(node, 'node')}/nav/pose"
 
 
+def nav_pose_all(swarm: str) -> str:
+    """Every node's pose (what the channel service listens to)."""
+    return f"{swarm_prefix(swarm)}/*/nav/pose"
+
+
+def simnet_alive(swarm: str) -> str:
+    """Liveliness token of the channel service (the ``sim`` plugins watch it)."""
+    return f"{swarm_prefix(swarm)}/simnet/alive"
+
+
 def alive(swarm: str, node: str = "*") -> str:
     """Liveliness token of one node (or, by default, the expression for all)."""
     node_chunk = node if node == "*" else check_name(node, "node")
@@ -161,6 +186,29 @@ def simnet_events(swarm: str) -> str:
     return f"{swarm_prefix(swarm)}/simnet/events"
 
 
+def simnet_water(swarm: str, link: str, node: str, stream: WaterStream) -> str:
+    """One side of a node's simulated modem on one link."""
+    return (
+        f"{swarm_prefix(swarm)}/simnet/{check_name(link, 'link')}/"
+        f"{check_name(node, 'node')}/{WaterStream(stream).value}"
+    )
+
+
+def simnet_air(swarm: str, link: str, node: str) -> str:
+    """What the node's simulated modem transmits (one transmission per sample)."""
+    return simnet_water(swarm, link, node, WaterStream.AIR)
+
+
+def simnet_heard(swarm: str, link: str, node: str) -> str:
+    """What reaches the node's simulated modem through the water."""
+    return simnet_water(swarm, link, node, WaterStream.HEARD)
+
+
+def simnet_air_all(swarm: str) -> str:
+    """Every simulated modem's transmissions (what the channel service listens to)."""
+    return f"{swarm_prefix(swarm)}/simnet/*/*/{WaterStream.AIR.value}"
+
+
 @dataclass(frozen=True)
 class ParsedKey:
     """What :func:`parse` learned from a key."""
@@ -172,6 +220,7 @@ class ParsedKey:
     stream: GpliStream | None = None
     addr: int | None = None
     command: Command | None = None
+    water: WaterStream | None = None
 
 
 def parse(key: str) -> ParsedKey | None:
@@ -194,6 +243,12 @@ def parse(key: str) -> ParsedKey | None:
         return None
     if rest == ["simnet", "events"]:
         return ParsedKey(KeyKind.SIMNET_EVENTS, swarm)
+    if rest == ["simnet", "alive"]:
+        return ParsedKey(KeyKind.ALIVE, swarm, node="simnet")
+    if len(rest) == 4 and rest[0] == "simnet" and rest[3] in WaterStream._value2member_map_:
+        return ParsedKey(
+            KeyKind.SIMNET_FRAME, swarm, node=rest[2], link=rest[1], water=WaterStream(rest[3])
+        )
     node, tail = rest[0], rest[1:]
     if tail == ["alive"]:
         return ParsedKey(KeyKind.ALIVE, swarm, node=node)

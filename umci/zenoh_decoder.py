@@ -38,15 +38,11 @@ def _jsonable(value: Any) -> Any:
 def decode_payload(key: str, payload: bytes) -> dict[str, Any] | Any:
     """The JSON value shown for ``payload`` published on ``key``."""
     parsed = keys.parse(str(key))
-    if (
-        parsed is not None
-        and parsed.kind is keys.KeyKind.GPLI
-        and parsed.stream
-        in (
-            keys.GpliStream.TX,
-            keys.GpliStream.RX,
-        )
-    ):
+    frames = parsed is not None and (
+        parsed.kind is keys.KeyKind.SIMNET_FRAME
+        or (parsed.kind is keys.KeyKind.GPLI and parsed.stream is not keys.GpliStream.STATE)
+    )
+    if frames:
         try:
             return frame_to_json(payload)
         except DecodeError as exc:

@@ -43,7 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from umci.config import ModemModel
-from umci.simnet.scheduler import Scheduler
+from umci.simnet.scheduler import Clock
 from umci.stack.recovery import Position
 
 #: Gap between two frames of one modem's FIFO, as in the original simulator.
@@ -87,7 +87,8 @@ class _Modem:
     fifo: list[tuple[tuple[bytes, ...], float]] = field(default_factory=list)
     fifo_bytes: int = 0
     tx: list[tuple[float, float]] = field(default_factory=list)
-    rx: list[_Reception] = field(default_factory=list)
+    #: Receptions not yet finished with, by id (their end may have passed already).
+    rx: dict[int, _Reception] = field(default_factory=dict)
 
 
 Deliver = Callable[[str, str, bytes], None]
@@ -105,7 +106,7 @@ class Channel:
         model: ModemModel,
         nodes: list[str],
         *,
-        scheduler: Scheduler,
+        scheduler: Clock,
         rng: random.Random,
         position: Callable[[str], Position],
         deliver: Deliver,
@@ -172,7 +173,7 @@ class Channel:
         modem.tx.append((start, end))
         self.busy_time += end - start
         if self.model.half_duplex:
-            for reception in modem.rx:
+            for reception in modem.rx.values():
                 if reception.start < end and start < reception.end:
                     reception.collided = True
         if self.trace is not None:
@@ -211,14 +212,19 @@ class Channel:
         delay = self.model.propagation_ms_per_m * distance / 1000
         reception = _Reception(sender, start + delay, end + delay)
         target = self._modems[receiver]
-        for other in target.rx:
+        # Receptions that ended before now cannot overlap one that starts from now on;
+        # dropping them keeps this check short when deliveries lag (real time).
+        now = self.scheduler.now
+        for key in [k for k, r in target.rx.items() if r.end <= now]:
+            del target.rx[key]
+        for other in target.rx.values():
             if other.start < reception.end and reception.start < other.end:
                 other.collided = reception.collided = True
         if self.model.half_duplex:
             for tx_start, tx_end in target.tx:
                 if tx_start < reception.end and reception.start < tx_end:
                     reception.collided = True
-        target.rx.append(reception)
+        target.rx[id(reception)] = reception
         received = tuple(self._bit_errors(frame, distance) for frame in frames)
         self.scheduler.at(
             reception.end,
@@ -266,7 +272,7 @@ class Channel:
         requested: float,
         direction: DirectionStats,
     ) -> None:
-        self._modems[receiver].rx.remove(reception)
+        self._modems[receiver].rx.pop(id(reception), None)
         if reception.collided:
             for _ in frames:
                 self._lost(reception.sender, receiver, LossCause.COLLISION)

@@ -1,0 +1,205 @@
+"""The real-time runtime's processes against each other: ``umci router``, ``umci simnet``
+and ``umci link sim`` as real processes on a loopback Zenoh network."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+
+from tests.conftest import free_port
+from umci import keys
+from umci.runtime import messages
+from umci.runtime.zsession import open_session
+from umci.stack.frame import Frame, encode_frame
+from umci.stack.recovery import Position
+
+ROOT = Path(__file__).resolve().parent.parent
+MERBOTS = ROOT / "deploy" / "merbots.yaml"
+UMCI = [sys.executable, "-m", "umci"]
+
+
+class Processes:
+    """Child processes started by a test, all stopped at its end."""
+
+    def __init__(self, endpoint: str):
+        self.endpoint = endpoint
+        self.children: dict[str, subprocess.Popen[str]] = {}
+
+    def start(self, name: str, *args: str) -> subprocess.Popen[str]:
+        proc = subprocess.Popen(
+            [*UMCI, *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=ROOT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        self.children[name] = proc
+        return proc
+
+    def stop(self, name: str, sig: int = signal.SIGTERM) -> str:
+        proc = self.children.pop(name)
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=20)
+        return out
+
+    def stop_all(self) -> None:
+        for name in list(self.children):
+            self.stop(name, signal.SIGKILL)
+
+
+@pytest.fixture
+def procs() -> Iterator[Processes]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    processes = Processes(endpoint)
+    processes.start("router", "router", "--listen", endpoint)
+    try:
+        yield processes
+    finally:
+        processes.stop_all()
+
+
+def start_water(procs: Processes) -> None:
+    """The channel service and both ends of MERBOTS' S100 link."""
+    procs.start("simnet", "simnet", "--config", str(MERBOTS), "--connect", procs.endpoint)
+    for node in ("operator", "bluerov"):
+        procs.start(
+            node, "link", "sim", "--config", str(MERBOTS), "--node", node, "--link", "rf0",
+            "--connect", procs.endpoint,
+        )  # fmt: skip
+
+
+def wait_for(check: Callable[[], bool], timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if check():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+class Listener:
+    """A client session recording what arrives on a few keys."""
+
+    def __init__(self, endpoint: str, *watch: str):
+        self.session = open_session(connect=[endpoint])
+        self.got: dict[str, list[tuple[float, bytes]]] = {key: [] for key in watch}
+        self._lock = threading.Lock()
+        self._subs = [self.session.declare_subscriber(key, self._on(key)) for key in watch]
+
+    def _on(self, key: str) -> Callable[[zenoh.Sample], None]:
+        def record(sample: zenoh.Sample) -> None:
+            with self._lock:
+                self.got[key].append((time.monotonic(), sample.payload.to_bytes()))
+
+        return record
+
+    def last_state(self, key: str) -> dict[str, Any] | None:
+        with self._lock:
+            items = list(self.got[key])
+        return messages.unpack(items[-1][1]) if items else None
+
+    def close(self) -> None:
+        self.session.close()
+
+
+STATE = keys.gpli_state("merbots", "operator", "rf0")
+TX = keys.gpli_tx("merbots", "operator", "rf0")
+RX = keys.gpli_rx("merbots", "bluerov", "rf0")
+EVENTS = keys.simnet_events("merbots")
+FRAME = encode_frame(Frame(b"hello, rov", 0, 1))
+
+
+def test_a_frame_crosses_the_simulated_s100_with_its_modem_delay(procs: Processes) -> None:
+    start_water(procs)
+    watch = Listener(procs.endpoint, STATE, RX, EVENTS)
+    try:
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") == "up")
+        sent = []
+        for _ in range(8):
+            sent.append(time.monotonic())
+            watch.session.put(TX, FRAME)
+            time.sleep(0.4)  # one frame on the air at a time: no queueing in the modem
+        assert wait_for(lambda: len(watch.got[RX]) == 8, timeout=5)
+        assert all(data == FRAME for _, data in watch.got[RX])
+        delays = [t - s for (t, _), s in zip(watch.got[RX], sent, strict=True)]
+        # 85.28 ms of modem latency and 17 + 2 bytes at 1.9 kbit/s, jitter at most 4 x 11.3 ms.
+        nominal = 0.08528 + (len(FRAME) + 2) * 8 / 1900
+        assert all(nominal - 0.046 < d < nominal + 0.046 + 0.05 for d in delays), delays
+        events = [messages.unpack(data)["event"] for _, data in watch.got[EVENTS]]
+        assert events.count("tx") == 8
+        assert events.count("rx") >= 8
+    finally:
+        watch.close()
+
+
+def test_out_of_range_the_frame_is_lost_with_its_cause(procs: Processes) -> None:
+    start_water(procs)
+    watch = Listener(procs.endpoint, STATE, RX, EVENTS)
+    try:
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") == "up")
+        far = messages.encode_pose(Position(40.0, 0.0, 1.0))  # the S100 reaches 5 m
+        watch.session.put(keys.nav_pose("merbots", "bluerov"), far)
+        time.sleep(0.5)
+        watch.session.put(TX, FRAME)
+        lost = lambda: [  # noqa: E731
+            e for _, d in watch.got[EVENTS] if (e := messages.unpack(d))["event"] == "lost"
+        ]
+        assert wait_for(lambda: bool(lost()), timeout=5)
+        assert lost()[0]["cause"] == "range"
+        assert watch.got[RX] == []
+    finally:
+        watch.close()
+
+
+def test_the_plugin_waits_for_the_channel_service_and_resumes(procs: Processes) -> None:
+    start_water(procs)
+    watch = Listener(procs.endpoint, STATE, RX)
+    try:
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") == "up")
+        out = procs.stop("simnet", signal.SIGKILL)
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") != "up"), out
+        watch.session.put(TX, FRAME)  # no water: dropped and counted, not queued
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("tx_dropped") == 1)
+        procs.start("simnet", "simnet", "--config", str(MERBOTS), "--connect", procs.endpoint)
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") == "up")
+        watch.session.put(TX, FRAME)
+        assert wait_for(lambda: len(watch.got[RX]) == 1, timeout=5)
+        assert (watch.last_state(STATE) or {}).get("service_up") == 2
+    finally:
+        watch.close()
+
+
+def test_processes_stop_cleanly_on_sigterm(procs: Processes) -> None:
+    start_water(procs)
+    watch = Listener(procs.endpoint, STATE)
+    try:
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") == "up")
+    finally:
+        watch.close()
+    for name in ("operator", "bluerov", "simnet", "router"):
+        proc = procs.children[name]
+        out = procs.stop(name)
+        assert proc.returncode == 0, (name, out)
+    assert "listening on" in out
+
+
+def test_a_node_that_is_not_on_the_link_is_refused() -> None:
+    result = subprocess.run(
+        [*UMCI, "link", "sim", "--config", str(MERBOTS), "--node", "operator", "--link", "ac9"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert "no link 'ac9'" in result.stderr

@@ -1,0 +1,210 @@
+"""``umci router``, ``umci simnet`` and ``umci link``: the processes of the real-time runtime."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+from umci import config
+from umci.runtime.zsession import DEFAULT_ENDPOINT, ROUTER_ENDPOINT
+
+log = logging.getLogger("umci")
+
+#: How often ``umci simnet`` logs what it carried.
+SIMNET_REPORT_S = 10.0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``umci router``, ``umci simnet`` and ``umci link``."""
+    router = subparsers.add_parser(
+        "router",
+        help="run a Zenoh router (the meeting point of every UMCI process of a site)",
+        description=(
+            "Run a Zenoh session in router mode. Nodes, link plugins and the channel "
+            "service connect to it; routers on other computers can connect to each other "
+            "(--connect). Any zenohd does the same job. Stops on Ctrl-C or SIGTERM."
+        ),
+    )
+    router.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on (repeatable; default {ROUTER_ENDPOINT})",
+    )
+    router.add_argument(
+        "--connect", action="append", metavar="ENDPOINT", help="another router to join"
+    )
+    router.add_argument("--zenoh-config", type=Path, metavar="FILE", help="a Zenoh JSON5 file")
+    router.set_defaults(func=run_router)
+
+    simnet = subparsers.add_parser(
+        "simnet",
+        help="run the simulated media of a scenario in real time",
+        description=(
+            "The channel service: the simulator's channel models (airtime, modem delay "
+            "and jitter, propagation, range, bit errors, collisions) on the wall clock. "
+            "Simulated modems (umci link sim, umci modem-emu) transmit on "
+            "umci/<swarm>/simnet/<link>/<node>/air and hear on .../heard; node positions "
+            "come from <node>/nav/pose, else from the scenario; every event goes to "
+            "simnet/events."
+        ),
+    )
+    _scenario_argument(simnet)
+    simnet.add_argument("--seed", type=int, default=1, help="random seed (1)")
+    simnet.add_argument("--ber", type=float, help="bit error rate for every link")
+    _session_arguments(simnet)
+    simnet.set_defaults(func=run_simnet)
+
+    link = subparsers.add_parser(
+        "link",
+        help="run a link plugin: one modem between a node's GPLI keys and the device",
+        description="Run the plugin that owns one node's modem on one link.",
+    )
+    kinds = link.add_subparsers(dest="kind", metavar="KIND", required=True)
+    sim = kinds.add_parser(
+        "sim",
+        help="a simulated modem, through the channel service (umci simnet)",
+        description=(
+            "Relay the node's umci/<swarm>/<node>/gpli/<link>/tx frames to the channel "
+            "service and what the service delivers back to .../rx; publish the state "
+            "(whether the channel service is up, counters) on .../state."
+        ),
+    )
+    _scenario_argument(sim)
+    sim.add_argument("--node", required=True, help="the node whose modem this is")
+    sim.add_argument("--link", required=True, help="the link (a scenario link the node is on)")
+    _session_arguments(sim)
+    sim.set_defaults(func=run_link_sim)
+
+
+def _scenario_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--config",
+        type=Path,
+        metavar="SCENARIO",
+        help="scenario file (default: the built-in TWINBOT one)",
+    )
+
+
+def _session_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"Zenoh router to connect to (repeatable; default {DEFAULT_ENDPOINT})",
+    )
+    parser.add_argument("--zenoh-config", type=Path, metavar="FILE", help="a Zenoh JSON5 file")
+
+
+def _scenario(args: argparse.Namespace) -> config.Scenario:
+    return config.load_scenario(args.config) if args.config else config.load_default()
+
+
+def _stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def _logging() -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+
+
+def run_router(args: argparse.Namespace) -> int:
+    """Run the router until stopped."""
+    from umci.runtime.zsession import open_session
+
+    _logging()
+    listen = args.listen or [ROUTER_ENDPOINT]
+    stop = _stop_on_signals()
+    session = open_session(
+        "router", listen=listen, connect=args.connect, config_file=args.zenoh_config
+    )
+    log.info("router listening on %s", ", ".join(listen))
+    print(f"umci router: listening on {', '.join(listen)}", flush=True)
+    try:
+        stop.wait()
+    finally:
+        session.close()
+    log.info("router stopped")
+    return 0
+
+
+def run_simnet(args: argparse.Namespace) -> int:
+    """Run the channel service until stopped."""
+    from umci.runtime.channel_service import ChannelService
+    from umci.runtime.zsession import open_session
+
+    _logging()
+    scenario = _scenario(args)
+    session = open_session(
+        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    )
+
+    async def serve() -> None:
+        loop = asyncio.get_running_loop()
+        stop = asyncio.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        service = ChannelService(scenario, session, loop, seed=args.seed, ber=args.ber)
+        links = ", ".join(service.channels)
+        print(f"umci simnet: {scenario.swarm}: simulating {links}", flush=True)
+        try:
+            while not stop.is_set():
+                try:
+                    await asyncio.wait_for(stop.wait(), SIMNET_REPORT_S)
+                except TimeoutError:
+                    _log_traffic(service.stats())
+        finally:
+            service.close()
+
+    try:
+        asyncio.run(serve())
+    finally:
+        session.close()
+    return 0
+
+
+def _log_traffic(stats: dict[str, Any]) -> None:
+    busy = {k: v for k, v in stats.items() if v["sent"]}
+    for key, entry in busy.items():
+        lost = {cause: n for cause, n in entry["lost"].items() if n}
+        log.info(
+            "%s: %d sent, %d received, lost %s", key, entry["sent"], entry["received"], lost or 0
+        )
+
+
+def run_link_sim(args: argparse.Namespace) -> int:
+    """Run a simulated modem until stopped."""
+    from umci.errors import ConfigError
+    from umci.links.sim import SimLink
+    from umci.runtime.zsession import open_session
+
+    _logging()
+    scenario = _scenario(args)
+    scenario.node(args.node)
+    link = scenario.link(args.link)
+    if args.node not in link.nodes:
+        raise ConfigError(
+            f"node {args.node!r} is not on link {args.link!r} ({', '.join(link.nodes)})"
+        )
+    stop = _stop_on_signals()
+    session = open_session(
+        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    )
+    try:
+        plugin = SimLink(session, scenario.swarm, args.node, args.link)
+        print(f"umci link sim: {args.node} on {args.link}", flush=True)
+        plugin.run(stop)
+    finally:
+        session.close()
+    print(f"umci link sim: stopped ({plugin.state()})", file=sys.stderr)
+    return 0

@@ -1,0 +1,104 @@
+"""``umci link sim``: a node's modem on a simulated link, through the channel service.
+
+The plugin stands where a modem plugin would: what the node puts on its GPLI ``tx``
+key goes on the air (``simnet/<link>/<node>/air``), and what the channel service says
+the modem heard comes back up on ``rx``. Its ``state`` key says whether the channel
+service is there (watched through its liveliness token); while it is not, frames the
+node sends are dropped and counted, as a modem with its cable pulled would lose
+them, and everything resumes when the service returns, with no restart of anything.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter
+from typing import Any
+
+import zenoh
+
+from umci import keys
+from umci.runtime import messages
+
+#: How often the state key is published.
+STATE_INTERVAL_S = 1.0
+
+
+class SimLink:
+    """Relays one node's GPLI of one link to and from the simulated water."""
+
+    def __init__(self, session: zenoh.Session, swarm: str, node: str, link: str):
+        self.session = session
+        self.node, self.link = node, link
+        self.counts: Counter[str] = Counter()
+        self._water_up = False
+        self._lock = threading.Lock()
+        self._air = session.declare_publisher(keys.simnet_air(swarm, link, node))
+        self._rx = session.declare_publisher(keys.gpli_rx(swarm, node, link))
+        self._state = session.declare_publisher(
+            keys.gpli_state(swarm, node, link), encoding=zenoh.Encoding(messages.MSGPACK)
+        )
+        self._subscribers = [
+            session.declare_subscriber(keys.gpli_tx(swarm, node, link), self._on_tx),
+            session.declare_subscriber(keys.simnet_heard(swarm, link, node), self._on_heard),
+        ]
+        self._liveliness = session.liveliness().declare_subscriber(
+            keys.simnet_alive(swarm), self._on_service, history=True
+        )
+
+    @property
+    def water_up(self) -> bool:
+        """Whether the channel service is running."""
+        return self._water_up
+
+    def _on_service(self, sample: zenoh.Sample) -> None:
+        up = sample.kind == zenoh.SampleKind.PUT  # zenoh makes a new enum object each time
+        with self._lock:
+            if up != self._water_up:
+                self.counts["service_up" if up else "service_down"] += 1
+            self._water_up = up
+        self.publish_state()
+
+    def _on_tx(self, sample: zenoh.Sample) -> None:
+        if not self._water_up:
+            with self._lock:
+                self.counts["tx_dropped"] += 1
+            return
+        self._air.put(sample.payload.to_bytes())
+        with self._lock:
+            self.counts["tx_frames"] += 1
+
+    def _on_heard(self, sample: zenoh.Sample) -> None:
+        self._rx.put(sample.payload.to_bytes())
+        with self._lock:
+            self.counts["rx_frames"] += 1
+
+    def state(self) -> dict[str, Any]:
+        """What the ``state`` key says."""
+        with self._lock:
+            counts = dict(self.counts)
+        return {
+            "device": "sim",
+            "link": self.link,
+            "state": "up" if self._water_up else "waiting for the channel service",
+            **counts,
+        }
+
+    def publish_state(self) -> None:
+        self._state.put(messages.pack(self.state()))
+
+    def run(self, stop: threading.Event) -> None:
+        """Publish the state every second until ``stop`` is set, then close (the frames
+        themselves move in Zenoh's callbacks)."""
+        try:
+            self.publish_state()
+            while not stop.wait(STATE_INTERVAL_S):
+                self.publish_state()
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+        self._liveliness.undeclare()
+        for publisher in (self._air, self._rx, self._state):
+            publisher.undeclare()

@@ -1,0 +1,157 @@
+"""``umci simnet``: the simulated media of a scenario, in real time, on Zenoh.
+
+Each link of the scenario is the virtual-time simulator's
+:class:`~umci.simnet.channel.Channel` (airtime, modem latency and jitter,
+propagation, range, bit errors, collisions, half duplex, TX FIFO), driven by the
+wall clock (:class:`~umci.runtime.clock.RealTimeClock`) instead of the virtual one.
+What a node's simulated modem transmits arrives on
+``simnet/<link>/<node>/air``; what reaches a modem leaves on
+``simnet/<link>/<node>/heard`` (attachment: the sender); every channel event goes to
+``simnet/events``. Positions are the scenario's until a node publishes its
+``<node>/nav/pose``.
+
+Zenoh's callbacks run on its own threads; they only hand the bytes to the asyncio
+loop, where all the channel state lives.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import random
+from collections import Counter
+from typing import Any
+
+import zenoh
+
+from umci import keys
+from umci.config import Scenario
+from umci.errors import DecodeError
+from umci.runtime import messages
+from umci.runtime.clock import RealTimeClock
+from umci.simnet.channel import Channel
+from umci.stack.frame import Framing, encode_frame, split_packet
+from umci.stack.recovery import Position
+
+log = logging.getLogger(__name__)
+
+
+class ChannelService:
+    """The channels of one scenario on one session."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        session: zenoh.Session,
+        loop: asyncio.AbstractEventLoop,
+        *,
+        seed: int = 1,
+        ber: float | None = None,
+        events: bool = True,
+    ):
+        self.scenario = scenario
+        self.session = session
+        self.clock = RealTimeClock(loop)
+        self.swarm = scenario.swarm
+        self.positions = {
+            n.name: Position(n.pose.north_m, n.pose.east_m, n.pose.down_m) for n in scenario.nodes
+        }
+        #: Samples refused, by reason (unknown link or node, bad pose).
+        self.refused: Counter[str] = Counter()
+        self.channels: dict[str, Channel] = {}
+        for link in scenario.links:
+            model = scenario.modem_of(link.name)
+            if ber is not None:
+                model = model.model_copy(update={"ber": ber})
+            self.channels[link.name] = Channel(
+                link.name,
+                model,
+                list(link.nodes),
+                scheduler=self.clock,
+                rng=random.Random(f"{seed}:{link.name}"),
+                position=self.positions.__getitem__,
+                deliver=lambda receiver, sender, packet, name=link.name: self._deliver(
+                    name, receiver, sender, packet
+                ),
+                terminator_bytes=model.terminator_bytes,
+                trace=self._event if events else None,
+            )
+        self._events = session.declare_publisher(
+            keys.simnet_events(self.swarm), encoding=zenoh.Encoding(messages.MSGPACK)
+        )
+        # Events are packed and sent only while someone listens (half the work per frame).
+        self._events_wanted = False
+        self._events_listener = self._events.declare_matching_listener(self._on_matching)
+        self._subscribers = [
+            session.declare_subscriber(keys.simnet_air_all(self.swarm), self._on_air),
+            session.declare_subscriber(keys.nav_pose_all(self.swarm), self._on_pose),
+        ]
+        self._token = session.liveliness().declare_token(keys.simnet_alive(self.swarm))
+
+    def close(self) -> None:
+        """Stop listening and withdraw the liveliness token."""
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+        self._token.undeclare()
+        self._events_listener.undeclare()
+        self._events.undeclare()
+
+    # --- from Zenoh's threads -------------------------------------------------------
+
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
+        self._events_wanted = status.matching
+
+    def _on_air(self, sample: zenoh.Sample) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is None or parsed.link is None or parsed.node is None:
+            return
+        self.clock.call_soon(self._air, parsed.link, parsed.node, sample.payload.to_bytes())
+
+    def _on_pose(self, sample: zenoh.Sample) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is None or parsed.node is None:
+            return
+        self.clock.call_soon(self._pose, parsed.node, sample.payload.to_bytes())
+
+    # --- on the loop -------------------------------------------------------------------
+
+    def _air(self, link: str, node: str, packet: bytes) -> None:
+        """A modem transmits: one packet, cut into its frames for per-frame accounting."""
+        channel = self.channels.get(link)
+        if channel is None or node not in channel.nodes:
+            self.refused[f"{node} is not on link {link}"] += 1
+            return
+        found, _ = split_packet(packet, Framing.UMCI)
+        frames = [encode_frame(f) for f in found]
+        if sum(map(len, frames)) != len(packet):
+            frames = [packet]  # not (only) UMCI frames: carry the bytes as they are
+        channel.send(node, *frames)
+
+    def _pose(self, node: str, data: bytes) -> None:
+        if node not in self.positions:
+            self.refused[f"pose of unknown node {node}"] += 1
+            return
+        try:
+            self.positions[node] = messages.decode_pose(data)
+        except DecodeError as exc:
+            self.refused[f"bad pose of {node}"] += 1
+            log.warning("ignoring a pose of %s: %s", node, exc)
+
+    def _deliver(self, link: str, receiver: str, sender: str, packet: bytes) -> None:
+        self.session.put(
+            keys.simnet_heard(self.swarm, link, receiver),
+            packet,
+            attachment=messages.pack({"from": sender, "link": link}),
+        )
+
+    def _event(self, event: dict[str, Any]) -> None:
+        if self._events_wanted:
+            self._events.put(messages.pack(event))
+
+    def stats(self) -> dict[str, Any]:
+        """Frames sent, received and lost per direction of every link."""
+        return {
+            key: {"sent": s.frames_sent, "received": s.frames_received, "lost": dict(s.lost)}
+            for channel in self.channels.values()
+            for key, s in channel.stats.items()
+        }

@@ -93,20 +93,18 @@ def test_the_operators_broadcast_reaches_every_rov_once() -> None:
     world = SwarmWorld(TWINBOT, SimOptions(duration_s=60, seed=1))
     heard: dict[str, int] = {}
     pdu = encode_operator_pdu(OperatorPdu(rit=33))  # a PDU no session sends now
-    for name, node in world.nodes.items():
-        if node.rov is not None:
-            receive = node.rov.receive
+    for name, rov in world.rovs.items():
 
-            def counting(
-                payloads: list[bytes],
-                name: str = name,
-                receive: Callable[[list[bytes]], None] = receive,
-            ) -> None:
-                heard[name] = heard.get(name, 0) + payloads.count(pdu)
-                receive(payloads)
+        def counting(
+            payloads: list[bytes],
+            name: str = name,
+            receive: Callable[[list[bytes]], None] = rov.receive,
+        ) -> None:
+            heard[name] = heard.get(name, 0) + payloads.count(pdu)
+            receive(payloads)
 
-            node.rov.receive = counting  # type: ignore[method-assign]
-    world._forward(world.nodes["operator"], Frame(pdu, 0, BROADCAST_ADDRESS))
+        rov.receive = counting  # type: ignore[method-assign]
+    world.stacks["operator"].send(Frame(pdu, 0, BROADCAST_ADDRESS))
     world.run()
     assert heard == {r.name: 1 for r in TWINBOT.rovs}
 

@@ -43,7 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from umci.config import ModemModel
-from umci.simnet.scheduler import Clock
+from umci.stack.clock import Clock
 from umci.stack.recovery import Position
 
 #: Gap between two frames of one modem's FIFO, as in the original simulator.

@@ -13,28 +13,6 @@ import heapq
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
-
-
-class Cancellable(Protocol):
-    """A scheduled callback: when it is due, and a way to call it off."""
-
-    @property
-    def time(self) -> float: ...
-
-    def cancel(self) -> None: ...
-
-
-class Clock(Protocol):
-    """What the channels and the nodes need of a clock: this scheduler in virtual
-    time, :class:`umci.runtime.clock.RealTimeClock` in real time."""
-
-    @property
-    def now(self) -> float: ...
-
-    def at(self, time: float, action: Callable[[], None]) -> Cancellable: ...
-
-    def after(self, delay: float, action: Callable[[], None]) -> Cancellable: ...
 
 
 @dataclass(order=True)

@@ -1,0 +1,187 @@
+"""One node's stack above its links: routes, the TDMA of the links it masters, its queues.
+
+A relay is a slave on its upstream link and the master of its downstream ones
+(:mod:`umci.stack.mac`). On a link it masters it polls each slave in turn with the
+next frame queued for that slave's subtree, or a bare poll, and waits for the reply
+or the worst-case exchange; on its upstream link it answers every poll meant for it
+or its subtree with the next frame waiting to go up, or a bare reply. Frames wait in
+per-flow queues (:mod:`umci.stack.gll`) and follow the static routes
+(:mod:`umci.stack.routing`); frames for the node itself go to ``deliver``.
+
+No I/O: the caller says what arrived on which link (:meth:`NodeStack.receive`) and
+gives a ``transmit(link, packet)`` callback and a clock. The multi-hop simulator
+runs one stack per node on the virtual clock; ``umci node`` runs one on the wall
+clock, with Zenoh GPLI keys as its links.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from umci.config import Scenario
+from umci.stack.clock import Cancellable, Clock
+from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
+from umci.stack.gll import FlowQueues
+from umci.stack.mac import Master
+from umci.stack.plan import Plan
+from umci.stack.routing import Hop
+
+Transmit = Callable[[str, bytes], None]
+"""``transmit(link, packet)``: hand a packet to this node's modem on ``link``."""
+Deliver = Callable[[Frame], None]
+"""``deliver(frame)``: a frame for this node (or a broadcast) arrived."""
+
+
+@dataclass
+class MasteredLink:
+    """A link this node masters: its TDMA state and the frames waiting to go down it."""
+
+    name: str
+    master: Master
+    #: For each slave, the addresses reached through it (itself included).
+    subtree: dict[int, frozenset[int]]
+    queue: FlowQueues = field(default_factory=FlowQueues)
+    poll_bare: bool = True
+    timer: Cancellable | None = None
+
+
+class NodeStack:
+    """Routing, TDMA and queues of one node."""
+
+    def __init__(
+        self,
+        plan: Plan,
+        name: str,
+        clock: Clock,
+        transmit: Transmit,
+        *,
+        repair: bool = False,
+    ):
+        scenario: Scenario = plan.scenario
+        self.name = name
+        self.address = scenario.node(name).address
+        self.clock = clock
+        self.transmit = transmit
+        self.repair = repair
+        self.routing = plan.routing[name]
+        parent = scenario.parent(name)
+        self.up: str | None = None if parent is None else parent[1]
+        self.parent_address = None if parent is None else scenario.node(parent[0]).address
+        self.up_queue = FlowQueues()
+        self.links = {
+            link.name: MasteredLink(link.name, plan.master(link), plan.subtree(link))
+            for link in scenario.links
+            if link.master == name
+        }
+        self.deliver: Deliver = lambda frame: None
+        #: Frames repaired from a single wrong bit.
+        self.repaired = 0
+
+    def start(self) -> None:
+        """Start polling the links this node masters."""
+        for link in self.links.values():
+            self._poll(link)
+
+    def send(self, frame: Frame) -> None:
+        """Send a frame this node made toward its destination."""
+        self._route(frame, None)
+
+    # --- what arrives ------------------------------------------------------------------
+
+    def receive(self, link_name: str, packet: bytes) -> None:
+        """A packet (one transmission, maybe several frames, maybe damaged) arrived."""
+        frames, repaired = split_packet(packet, Framing.UMCI, repair=self.repair)
+        self.repaired += repaired
+        link = self.links.get(link_name)
+        if link is not None:
+            self._reply(link, frames)
+        elif link_name == self.up:
+            self._polled(frames)
+
+    def _reply(self, link: MasteredLink, frames: list[Frame]) -> None:
+        """On a link this node masters, only the polled slave talks: this is its reply."""
+        if link.master.awaiting is None:
+            return
+        for frame in frames:
+            if frame.payload:
+                self._route(frame, link.name)
+        idle = link.poll_bare and not any(f.payload for f in frames)
+        link.master.heard(self.clock.now, idle=idle)
+        self._poll(link)
+
+    def _polled(self, frames: list[Frame]) -> None:
+        """On the upstream link: answer a poll for this node or its subtree."""
+        polled = False
+        for frame in frames:
+            if frame.dst == BROADCAST_ADDRESS:
+                self._route(frame, self.up)
+            elif frame.dst == self.address or frame.dst in self.routing.downstream:
+                polled = True
+                if frame.payload:
+                    self._route(frame, self.up)
+        if polled and self.up is not None and self.parent_address is not None:
+            raw = self.up_queue.pop()
+            if raw is None:
+                raw = encode_frame(Frame(b"", self.address, self.parent_address))
+            self.transmit(self.up, raw)
+
+    # --- the MAC ---------------------------------------------------------------------
+
+    def _poll(self, link: MasteredLink) -> None:
+        """Start the link's next exchange if its master is free."""
+        master, now = link.master, self.clock.now
+        if master.awaiting is not None:
+            return
+        if link.timer is not None:
+            link.timer.cancel()
+            link.timer = None
+        slave: int | None
+        if link.queue.has({BROADCAST_ADDRESS}):
+            raw = link.queue.pop({BROADCAST_ADDRESS})
+            slave = BROADCAST_ADDRESS
+        else:
+            has = [s for s in master.slaves if link.queue.has(link.subtree[s])]
+            slave = master.next_slave(now, has)
+            if slave is None:
+                wake = max(master.next_idle_time(), now + 1e-4)
+                link.timer = self.clock.at(wake, lambda: self._poll(link))
+                return
+            raw = link.queue.pop(link.subtree[slave])
+        link.poll_bare = raw is None
+        if raw is None:
+            raw = encode_frame(Frame(b"", self.address, slave))
+        self.transmit(link.name, raw)
+        deadline = master.polled(slave, now, len(raw))
+        link.timer = self.clock.at(deadline, lambda: self._expire(link))
+
+    def _expire(self, link: MasteredLink) -> None:
+        link.timer = None
+        if link.master.expire(self.clock.now):
+            self._poll(link)
+
+    # --- routing ---------------------------------------------------------------------
+
+    def _route(self, frame: Frame, arrived_on: str | None) -> None:
+        assert frame.dst is not None  # umci frames always carry addresses
+        route = self.routing.route(frame.dst, arrived_on)
+        if route.deliver:
+            self.deliver(frame)
+        for hop in route.forward:
+            self._queue(hop, frame)
+
+    def _queue(self, hop: Hop, frame: Frame) -> None:
+        raw = encode_frame(frame)
+        assert frame.src is not None  # umci frames always carry both addresses
+        assert frame.dst is not None
+        if hop.link == self.up:
+            self.up_queue.push(frame.src, raw)  # waits for the parent's poll
+            return
+        link = self.links[hop.link]
+        link.queue.push(frame.dst, raw)
+        self._poll(link)
+
+    @property
+    def dropped(self) -> int:
+        """Frames dropped from this node's queues (a full flow drops its oldest)."""
+        return self.up_queue.dropped + sum(link.queue.dropped for link in self.links.values())

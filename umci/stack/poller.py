@@ -1,0 +1,85 @@
+"""The operator's sessions with every ROV of a multi-hop swarm, each self-clocked.
+
+The operator sends a ROV its next PDU as soon as the answer to the last one arrives
+(the status echoes the PDU's poll parity, so a late answer to an older PDU does not
+count), or when that answer is overdue (:meth:`umci.stack.plan.Plan.overdue_s`). A
+ROV three hops away is so polled less often than one next to the operator, and
+none is starved. A session holding the channel silent (hold channel) is asked again
+shortly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from umci.stack.clock import Cancellable, Clock
+from umci.stack.frame import OPERATOR_ADDRESS, Frame
+from umci.stack.node import NodeStack
+from umci.stack.operator_session import OperatorEvent, OperatorSession
+from umci.stack.plan import Plan
+
+#: How long a silent session (the ROV holds the channel) waits before it is asked again.
+SILENT_RETRY_S = 0.5
+
+Events = Callable[[str, list[OperatorEvent]], None]
+"""``events(rov, events)``: what the session with ``rov`` reported."""
+Sent = Callable[[str, bytes], None]
+"""``sent(rov, pdu)``: a PDU for ``rov`` went to the stack."""
+
+
+class OperatorPoller:
+    """Drives one :class:`OperatorSession` per ROV over the operator's node stack."""
+
+    def __init__(
+        self,
+        plan: Plan,
+        clock: Clock,
+        stack: NodeStack,
+        sessions: dict[str, OperatorSession],
+        events: Events,
+        sent: Sent | None = None,
+    ):
+        self.clock = clock
+        self.stack = stack
+        self.sessions = sessions
+        self.events = events
+        self.sent = sent
+        self.overdue_s = {name: plan.overdue_s(name) for name in sessions}
+        self.address = {name: plan.scenario.node(name).address for name in sessions}
+        self._by_address = {address: name for name, address in self.address.items()}
+        self._waiting: dict[str, Cancellable] = {}
+        stack.deliver = self._arrived
+
+    def start(self) -> None:
+        """Send every ROV its first PDU."""
+        for name in self.sessions:
+            self._next(name)
+
+    def _arrived(self, frame: Frame) -> None:
+        name = self._by_address.get(frame.src if frame.src is not None else -1)
+        if name is None:
+            return
+        session = self.sessions[name]
+        session.receive(frame.payload, self.clock.now)
+        self.events(name, session.pop_events())
+        if not session.answered:
+            return  # a late reply to an older PDU: the latest one's clocks the next
+        waiting = self._waiting.pop(name, None)
+        if waiting is not None:
+            waiting.cancel()
+            self._next(name)
+
+    def _next(self, name: str) -> None:
+        """The next PDU for ``name``: now, then again when the answer is overdue."""
+        now = self.clock.now
+        self._waiting.pop(name, None)
+        session = self.sessions[name]
+        pdu = session.next_pdu(now)
+        self.events(name, session.pop_events())
+        if pdu is None:
+            self._waiting[name] = self.clock.after(SILENT_RETRY_S, lambda: self._next(name))
+            return
+        if self.sent is not None:
+            self.sent(name, pdu)
+        self.stack.send(Frame(pdu, OPERATOR_ADDRESS, self.address[name]))
+        self._waiting[name] = self.clock.after(self.overdue_s[name], lambda: self._next(name))

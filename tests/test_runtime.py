@@ -203,3 +203,51 @@ def test_a_node_that_is_not_on_the_link_is_refused() -> None:
     )
     assert result.returncode == 2
     assert "no link 'ac9'" in result.stderr
+
+
+def query(session: zenoh.Session, key: str, payload: dict[str, Any]) -> dict[str, Any]:
+    """One command query and its one reply (ok or error), as a map."""
+    replies = list(session.get(key, payload=messages.pack(payload), timeout=20))
+    assert len(replies) == 1, replies
+    reply = replies[0]
+    data = reply.ok.payload if reply.ok is not None else reply.err.payload
+    return messages.unpack(data.to_bytes())
+
+
+def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processes) -> None:
+    start_water(procs)
+    for node in ("operator", "bluerov"):
+        procs.start(
+            f"node-{node}", "node", "--config", str(MERBOTS), "--name", node,
+            "--connect", procs.endpoint,
+        )  # fmt: skip
+    status_key, image_key = keys.rov_status("merbots", 1), keys.rov_image("merbots", 1)
+    watch = Listener(procs.endpoint, status_key, image_key)
+    try:
+        # Statuses and images of the ROV reach the operator's client keys.
+        assert wait_for(lambda: len(watch.got[status_key]) >= 3, timeout=60)
+        status = watch.last_state(status_key)
+        assert status is not None
+        assert status["mode"] == "stabilize"
+        assert wait_for(lambda: len(watch.got[image_key]) >= 1, timeout=30)
+        image = watch.last_state(image_key)
+        assert image is not None
+        assert image["debt"]
+        cmd = keys.rov_cmd("merbots", 1, keys.Command.GOTO)
+        bad = query(watch.session, cmd, {"x_m": 999.0, "y_m": 0.0, "z_m": 1.0})
+        assert "x_m" in bad["error"]
+        assert "less than or equal" in bad["error"]
+        unknown = query(watch.session, keys.rov_cmd("merbots", 7, keys.Command.GOTO), {})
+        assert "no ROV with address 7" in unknown["error"]
+        ok = query(watch.session, cmd, {"x_m": 3.0, "y_m": 0.0, "z_m": 1.0, "heading_deg": 0})
+        assert ok["ok"] is True
+        ticket = ok["ticket"]
+
+        def done() -> bool:
+            last = (watch.last_state(status_key) or {}).get("last_order") or {}
+            return last.get("ticket") == ticket and last.get("state") == "done"
+
+        assert wait_for(done, timeout=60)
+        assert (watch.last_state(status_key) or {})["x_m"] == pytest.approx(3.0, abs=0.5)
+    finally:
+        watch.close()

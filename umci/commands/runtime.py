@@ -21,7 +21,8 @@ SIMNET_REPORT_S = 10.0
 
 
 def register(subparsers: Any) -> None:
-    """Add ``umci router``, ``umci simnet`` and ``umci link``."""
+    """Add ``umci router``, ``umci simnet``, ``umci link`` and ``umci node``."""
+    register_node(subparsers)
     router = subparsers.add_parser(
         "router",
         help="run a Zenoh router (the meeting point of every UMCI process of a site)",
@@ -207,4 +208,74 @@ def run_link_sim(args: argparse.Namespace) -> int:
     finally:
         session.close()
     print(f"umci link sim: stopped ({plugin.state()})", file=sys.stderr)
+    return 0
+
+
+def register_node(subparsers: Any) -> None:
+    """Add ``umci node``."""
+    node = subparsers.add_parser(
+        "node",
+        help="run one operator or ROV agent (relays included) on Zenoh",
+        description=(
+            "Run one node of the scenario: its protocol stack (routes, the TDMA of the "
+            "links it masters, queues) on the wall clock, its links being the GPLI keys "
+            "of its link plugins. The operator serves umci/<swarm>/rov/<addr>/status and "
+            "/image and answers /cmd/<command> queries; a ROV runs its session with the "
+            "simulated vehicle and camera and publishes its pose."
+        ),
+    )
+    _scenario_argument(node)
+    node.add_argument("--name", required=True, help="the node to run (a scenario node name)")
+    node.add_argument("--seed", type=int, default=1, help="random seed of the camera (1)")
+    _session_arguments(node)
+    node.set_defaults(func=run_node)
+
+
+def run_node(args: argparse.Namespace) -> int:
+    """Run one node until stopped."""
+    from umci.agents.node import NodeLinks
+    from umci.runtime.zsession import open_session
+    from umci.stack.plan import Plan
+    from umci.stack.profile import DEFAULT
+
+    _logging()
+    scenario = _scenario(args)
+    spec = scenario.node(args.name)
+    plan = Plan(scenario, DEFAULT)
+    session = open_session(
+        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    )
+
+    async def serve() -> None:
+        loop = asyncio.get_running_loop()
+        stop = asyncio.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        links = NodeLinks(
+            scenario, plan, spec.name, session, loop, repair=DEFAULT.repair_single_bit
+        )
+        agent: Any
+        if spec.role.value == "operator":
+            from umci.agents.operator import OperatorAgent
+
+            agent = OperatorAgent(plan, DEFAULT, session, links.clock, links.stack)
+        else:
+            from umci.agents.rov import RovAgent
+
+            agent = RovAgent(plan, DEFAULT, spec, session, links.clock, links.stack, seed=args.seed)
+        agent.start()
+        links.stack.start()
+        downlinks = ", ".join(links.stack.links) or "none"
+        print(f"umci node: {spec.name} ({spec.role.value}), masters {downlinks}, "
+              f"upstream {links.stack.up or 'none'}", flush=True)  # fmt: skip
+        try:
+            await stop.wait()
+        finally:
+            agent.close()
+            links.close()
+
+    try:
+        asyncio.run(serve())
+    finally:
+        session.close()
     return 0

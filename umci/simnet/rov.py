@@ -16,8 +16,8 @@ from typing import Any
 from umci.codecs import debt
 from umci.config import Node
 from umci.simnet.camera import SeabedCamera
-from umci.simnet.scheduler import Scheduler
 from umci.simnet.vehicle import Vehicle
+from umci.stack.clock import Clock
 from umci.stack.orders import GoTo, ImageSettings, Move, NavMode
 from umci.stack.recovery import Position
 from umci.stack.rov_session import (
@@ -53,7 +53,7 @@ class SimRov:
 
     def __init__(
         self,
-        scheduler: Scheduler,
+        scheduler: Clock,
         node: Node,
         params: RovParams,
         *,

@@ -1,0 +1,1 @@
+"""Node agents: the glue between a node's protocol stack, Zenoh, and its devices."""

@@ -1,0 +1,148 @@
+"""The operator agent: one self-clocked RCP session per ROV, and the client keys.
+
+Statuses go out on ``rov/<addr>/status``, images on ``rov/<addr>/image`` (every newly
+contiguous prefix, then the whole image, as DEBT bytes and a PNG rendering), and
+``rov/<addr>/cmd/<command>`` queries are carried out (:mod:`umci.agents.commands`)
+and answered.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import cv2
+import zenoh
+
+from umci import keys
+from umci.agents.commands import CommandError, apply, parse_payload
+from umci.codecs import debt
+from umci.errors import DecodeError
+from umci.frame_json import status_to_json
+from umci.runtime import messages
+from umci.runtime.clock import RealTimeClock
+from umci.stack.node import NodeStack
+from umci.stack.operator_session import (
+    ImageDelivered,
+    ImageProgress,
+    OperatorEvent,
+    OperatorParams,
+    OperatorSession,
+    OrderUpdate,
+    StatusReceived,
+)
+from umci.stack.plan import Plan
+from umci.stack.poller import OperatorPoller
+from umci.stack.profile import Profile
+
+log = logging.getLogger(__name__)
+
+
+class OperatorAgent:
+    """The operator's sessions on its node stack, served to clients over Zenoh."""
+
+    def __init__(
+        self,
+        plan: Plan,
+        profile: Profile,
+        session: zenoh.Session,
+        clock: RealTimeClock,
+        stack: NodeStack,
+    ):
+        scenario = plan.scenario
+        self.swarm = scenario.swarm
+        self.session = session
+        self.clock = clock
+        self.address = {rov.name: rov.address for rov in scenario.rovs}
+        self.by_address = {rov.address: rov.name for rov in scenario.rovs}
+        self.sessions = {
+            rov.name: OperatorSession(
+                OperatorParams(
+                    trunk_len=plan.trunk[rov.name],
+                    compact_sticks=profile.compact_sticks,
+                    accept_timeout_s=plan.accept_timeout_s(
+                        rov.name, OperatorParams().accept_timeout_s
+                    ),
+                )
+            )
+            for rov in scenario.rovs
+        }
+        self.poller = OperatorPoller(plan, clock, stack, self.sessions, self._events)
+        self._last_order: dict[str, dict[str, object]] = {}
+        self._queryable = session.declare_queryable(keys.rov_cmd_all(self.swarm), self._on_query)
+
+    def start(self) -> None:
+        self.poller.start()
+
+    def close(self) -> None:
+        self._queryable.undeclare()
+
+    # --- what the sessions report -------------------------------------------------------
+
+    def _events(self, name: str, events: list[OperatorEvent]) -> None:
+        addr = self.address[name]
+        for event in events:
+            if isinstance(event, StatusReceived):
+                status = {
+                    **status_to_json(event.status),
+                    "recovered": event.recovered,
+                    "t": event.time,
+                    "last_order": self._last_order.get(name),
+                }
+                self.session.put(
+                    keys.rov_status(self.swarm, addr),
+                    messages.pack(status),
+                    encoding=zenoh.Encoding(messages.MSGPACK),
+                )
+            elif isinstance(event, OrderUpdate):
+                self._last_order[name] = {
+                    "ticket": event.ticket,
+                    "order": event.order.TYPE.label,
+                    "state": event.state.value,
+                    "reason": event.reason,
+                }
+                log.info("%s: order %d (%s) %s %s", name, event.ticket,
+                         event.order.TYPE.label, event.state.value, event.reason)  # fmt: skip
+            elif isinstance(event, ImageProgress | ImageDelivered):
+                data = event.prefix if isinstance(event, ImageProgress) else event.image
+                self._image(addr, event.sequence, data, isinstance(event, ImageDelivered))
+
+    def _image(self, addr: int, sequence: int, data: bytes, complete: bool) -> None:
+        try:
+            ok, png = cv2.imencode(".png", debt.decode(data))
+        except (DecodeError, ValueError, IndexError):
+            ok, png = False, b""  # a prefix too short to decode yet
+        payload = {
+            "sequence": sequence,
+            "complete": complete,
+            "debt": data,
+            "png": bytes(png) if ok else None,
+        }
+        self.session.put(
+            keys.rov_image(self.swarm, addr),
+            messages.pack(payload),
+            encoding=zenoh.Encoding(messages.MSGPACK),
+        )
+
+    # --- what clients ask ----------------------------------------------------------------
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        parsed = keys.parse(str(query.key_expr))
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        self.clock.call_soon(self._command, query, parsed, payload)
+
+    def _command(self, query: zenoh.Query, parsed: keys.ParsedKey | None, payload: bytes) -> None:
+        try:
+            if parsed is None or parsed.command is None or parsed.addr is None:
+                raise CommandError(f"{query.key_expr} is not a command key")
+            name = self.by_address.get(parsed.addr)
+            if name is None:
+                raise CommandError(f"no ROV with address {parsed.addr} in {self.swarm}")
+            reply = apply(
+                self.sessions[name], parsed.command, parse_payload(payload), self.clock.now
+            )
+        except CommandError as exc:
+            query.reply_err(messages.pack({"error": str(exc)}))
+        else:
+            query.reply(query.key_expr, messages.pack(reply))
+        finally:
+            query.drop()  # the client's get() ends once the query is finalized

@@ -3,6 +3,7 @@ and ``umci link sim`` as real processes on a loopback Zenoh network."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -251,3 +252,49 @@ def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processe
         assert (watch.last_state(status_key) or {})["x_m"] == pytest.approx(3.0, abs=0.5)
     finally:
         watch.close()
+
+
+def _pids_with(*words: str) -> list[int]:
+    """Processes whose command line holds every one of ``words``."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if all(word in cmdline for word in words):
+                pids.append(int(entry.name))
+    return pids
+
+
+def test_umci_swarm_runs_supervises_and_leaves_nothing_behind(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    swarm = subprocess.Popen(
+        [*UMCI, "swarm", str(MERBOTS), "--duration", "40", "--json", "--listen", endpoint,
+         "--logs", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    )  # fmt: skip
+    status_key = keys.rov_status("merbots", 1)
+    watch = Listener(endpoint, status_key)
+    try:
+        assert wait_for(lambda: len(watch.got[status_key]) >= 3, timeout=30)
+        (node,) = _pids_with("umci", "node", "--name", "bluerov", endpoint)
+        os.kill(node, signal.SIGKILL)
+        killed = time.monotonic()
+        time.sleep(1.0)  # statuses already on their way do not count
+        seen = len(watch.got[status_key])
+        assert wait_for(lambda: len(watch.got[status_key]) > seen, timeout=20)
+        back_after = watch.got[status_key][seen][0] - killed
+    finally:
+        watch.close()
+    out, err = swarm.communicate(timeout=90)
+    assert swarm.returncode == 0, err
+    report = json.loads(out)
+    rov = report["rovs"]["bluerov"]
+    assert rov["images_delivered"] > 0
+    assert rov["status_interval_s_mean"] > 0
+    assert report["restarts"] == {"node bluerov": 1}
+    assert back_after < 20
+    assert _pids_with(endpoint) == []  # every child is gone
+    assert (tmp_path / "node-bluerov.log").read_text()

@@ -21,8 +21,9 @@ SIMNET_REPORT_S = 10.0
 
 
 def register(subparsers: Any) -> None:
-    """Add ``umci router``, ``umci simnet``, ``umci link`` and ``umci node``."""
+    """Add ``umci router``, ``umci simnet``, ``umci link``, ``umci node`` and ``umci swarm``."""
     register_node(subparsers)
+    register_swarm(subparsers)
     router = subparsers.add_parser(
         "router",
         help="run a Zenoh router (the meeting point of every UMCI process of a site)",
@@ -279,3 +280,127 @@ def run_node(args: argparse.Namespace) -> int:
     finally:
         session.close()
     return 0
+
+
+def register_swarm(subparsers: Any) -> None:
+    """Add ``umci swarm``."""
+    swarm = subparsers.add_parser(
+        "swarm",
+        help="run a whole scenario as real processes: router, channel, plugins, nodes",
+        description=(
+            "Start a Zenoh router, the channel service, a simulated modem per node and "
+            "link, and every node, as child processes on this computer; restart any that "
+            "dies; show a live table of the ROVs (statuses, positions, images) on stderr; "
+            "at the end (--duration, Ctrl-C or SIGTERM) stop them all and print a report "
+            "(the JSON schema of umci sim with --json). Each child's output goes to a log "
+            "file (--logs). With no scenario, the built-in TWINBOT."
+        ),
+    )
+    swarm.add_argument("scenario", metavar="SCENARIO", nargs="?", type=Path, help="scenario file")
+    swarm.add_argument("--duration", type=float, help="seconds to run (default: until stopped)")
+    swarm.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    swarm.add_argument(
+        "--listen",
+        default=DEFAULT_ENDPOINT,
+        metavar="ENDPOINT",
+        help=f"where the router listens (default {DEFAULT_ENDPOINT})",
+    )
+    swarm.add_argument("--logs", type=Path, metavar="DIR", help="where the children's logs go")
+    swarm.set_defaults(func=run_swarm)
+
+
+def run_swarm(args: argparse.Namespace) -> int:
+    """Run the swarm until the duration ends or a signal stops it."""
+    import json
+    import tempfile
+    import time
+
+    from umci.runtime.swarm import Swarm
+
+    logs = args.logs or Path(tempfile.mkdtemp(prefix="umci-swarm-"))
+    logs.mkdir(parents=True, exist_ok=True)
+    path = args.scenario
+    if path is None:  # the children read a file: give them the embedded one's text
+        path = logs / "scenario.yaml"
+        path.write_text(config.packaged_text())
+    scenario = config.load_scenario(path)
+    stop = _stop_on_signals()
+    swarm = Swarm(scenario, path, args.listen, logs)
+    print(f"umci swarm: {scenario.swarm}, {len(swarm.children)} processes, router on "
+          f"{args.listen}, logs in {logs}", file=sys.stderr, flush=True)  # fmt: skip
+    swarm.start()
+    deadline = None if args.duration is None else time.monotonic() + args.duration
+    try:
+        with _live_table(swarm) as refresh:
+            while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+                for note in swarm.supervise():
+                    print(f"umci swarm: {note}", file=sys.stderr, flush=True)
+                refresh()
+                stop.wait(0.5)
+    finally:
+        swarm.stop()
+    report = swarm.report()
+    print(json.dumps(report) if args.json else _swarm_summary(report), flush=True)
+    return 0
+
+
+def _live_table(swarm: Any) -> Any:
+    """A context giving a refresh function: a rich live table on a terminal, else a
+    plain line every 10 s."""
+    import contextlib
+    import time
+
+    from rich.console import Console
+    from rich.live import Live
+    from rich.table import Table
+
+    console = Console(stderr=True)
+
+    def table() -> Table:
+        t = Table(title=f"umci swarm: {swarm.scenario.swarm}")
+        for column in ("ROV", "hops", "statuses", "last status", "position (N, E, D)", "images"):
+            t.add_column(column)
+        for row in swarm.rows():
+            age = "-" if row["last_status_s"] is None else f"{row['last_status_s']:g} s ago"
+            pos = (
+                "-"
+                if row["position"] is None
+                else "{:.1f}, {:.1f}, {:.1f}".format(*row["position"])
+            )
+            t.add_row(
+                row["rov"], str(row["hops"]), str(row["statuses"]), age, pos, str(row["images"])
+            )
+        return t
+
+    if console.is_terminal:
+
+        @contextlib.contextmanager
+        def live() -> Any:
+            with Live(table(), console=console, refresh_per_second=2) as display:
+                yield lambda: display.update(table())
+
+        return live()
+    last = [0.0]
+
+    def plain() -> None:
+        if time.monotonic() - last[0] >= 10:
+            last[0] = time.monotonic()
+            rows = ", ".join(
+                f"{r['rov']} {r['statuses']} st/{r['images']} img" for r in swarm.rows()
+            )
+            print(f"umci swarm: {rows}", file=sys.stderr, flush=True)
+
+    return contextlib.nullcontext(plain)
+
+
+def _swarm_summary(report: dict[str, Any]) -> str:
+    lines = [f"{report['scenario']}: {report['wall_seconds']:g} s in real time"]
+    for name, rov in report["rovs"].items():
+        lines.append(
+            f"  {name} ({rov['hops']} hops): status every {rov['status_interval_s_mean']:g} s "
+            f"(max {rov['status_interval_s_max']:g}), {rov['images_delivered']} images "
+            f"({rov['image_goodput_bps']:g} bit/s)"
+        )
+    if report["restarts"]:
+        lines.append(f"  restarts: {report['restarts']}")
+    return "\n".join(lines)

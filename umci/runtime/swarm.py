@@ -1,0 +1,277 @@
+"""``umci swarm``: a whole scenario as real processes on one computer, supervised.
+
+It starts a Zenoh router, the channel service, one ``umci link sim`` per node and
+link, and one ``umci node`` per node, restarts any child that dies (with a growing
+delay, so a child that cannot start does not spin), and watches the client keys
+from its own session: every ROV's statuses and images, every link plugin's state,
+the channel's events. A live table shows them; at the end (``--duration``, Ctrl-C
+or SIGTERM) every child is stopped, none is left behind, and the report is printed
+in the schema of ``umci sim`` (the fields real time can fill).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from umci import keys
+from umci.config import Scenario
+from umci.runtime import messages
+from umci.runtime.zsession import open_session
+
+#: A child that dies is started again after 1 s, then 2, 4 ... up to this.
+MAX_BACKOFF_S = 30.0
+#: A child that ran this long before dying starts its backoff afresh.
+HEALTHY_S = 60.0
+#: How long a child may take to stop after SIGTERM before it is killed.
+STOP_TIMEOUT_S = 10.0
+
+
+@dataclass
+class Child:
+    """One supervised process."""
+
+    name: str
+    args: list[str]
+    log: Path
+    proc: subprocess.Popen[bytes] | None = None
+    started: float = 0.0
+    restarts: int = 0
+    backoff_s: float = 1.0
+    due: float = 0.0
+
+
+@dataclass
+class RovSeen:
+    """What the swarm's own session saw of one ROV."""
+
+    statuses: list[float] = field(default_factory=list)
+    last: dict[str, Any] = field(default_factory=dict)
+    images: int = 0
+    image_bytes: int = 0
+
+
+class Swarm:
+    """The processes of one scenario and what their keys say."""
+
+    def __init__(self, scenario: Scenario, config_path: Path, endpoint: str, log_dir: Path):
+        self.scenario = scenario
+        self.endpoint = endpoint
+        self.log_dir = log_dir
+        umci = [sys.executable, "-m", "umci"]
+        common = ["--config", str(config_path), "--connect", endpoint]
+        self.children = [
+            Child("router", [*umci, "router", "--listen", endpoint], log_dir / "router.log")
+        ]
+        self.children.append(Child("simnet", [*umci, "simnet", *common], log_dir / "simnet.log"))
+        for link in scenario.links:
+            for node in link.nodes:
+                self.children.append(
+                    Child(
+                        f"link {link.name}/{node}",
+                        [*umci, "link", "sim", *common, "--node", node, "--link", link.name],
+                        log_dir / f"link-{link.name}-{node}.log",
+                    )
+                )
+        for node in scenario.nodes:
+            self.children.append(
+                Child(
+                    f"node {node.name}",
+                    [*umci, "node", *common, "--name", node.name],
+                    log_dir / f"node-{node.name}.log",
+                )
+            )
+        self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
+        self.plugins: dict[str, dict[str, Any]] = {}
+        self.events: dict[str, Counter[str]] = defaultdict(Counter)
+        self._lock = threading.Lock()
+        self._session: zenoh.Session | None = None
+        self.started = time.monotonic()
+        self.cpu_s = 0.0
+
+    # --- processes ---------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start every child, the router first (the others wait for it anyway)."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        for child in self.children:
+            self._spawn(child)
+        swarm = self.scenario.swarm
+        self._session = open_session(connect=[self.endpoint])
+        self._subscribers = [
+            self._session.declare_subscriber(
+                f"{keys.swarm_prefix(swarm)}/rov/*/status", self._on_status
+            ),
+            self._session.declare_subscriber(
+                f"{keys.swarm_prefix(swarm)}/rov/*/image", self._on_image
+            ),
+            self._session.declare_subscriber(keys.gpli_all(swarm), self._on_gpli),
+            self._session.declare_subscriber(keys.simnet_events(swarm), self._on_event),
+        ]
+
+    def _spawn(self, child: Child) -> None:
+        out = child.log.open("ab")
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        child.proc = subprocess.Popen(child.args, stdout=out, stderr=subprocess.STDOUT, env=env)
+        out.close()
+        child.started = time.monotonic()
+
+    def supervise(self) -> list[str]:
+        """Restart the children that died; what happened, for the log."""
+        now = time.monotonic()
+        notes = []
+        for child in self.children:
+            proc = child.proc
+            if proc is not None and proc.poll() is not None:
+                if now - child.started > HEALTHY_S:
+                    child.backoff_s = 1.0
+                child.due = now + child.backoff_s
+                notes.append(
+                    f"{child.name} exited ({proc.returncode}); restarting in {child.backoff_s:g} s"
+                )
+                child.backoff_s = min(child.backoff_s * 2, MAX_BACKOFF_S)
+                child.proc = None
+            elif proc is None and now >= child.due:
+                child.restarts += 1
+                self._spawn(child)
+                notes.append(f"{child.name} restarted")
+        return notes
+
+    def stop(self) -> None:
+        """Stop every child: SIGTERM, then SIGKILL for those still running."""
+        self.cpu_s = sum(_cpu_s(c.proc.pid) for c in self.children if c.proc is not None)
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+        running = [
+            c.proc for c in reversed(self.children) if c.proc is not None and c.proc.poll() is None
+        ]
+        for proc in running:
+            proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        for proc in running:
+            try:
+                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+    # --- what the keys say -------------------------------------------------------------
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is None or parsed.addr not in self.rovs:
+            return
+        status = messages.unpack(sample.payload.to_bytes())
+        with self._lock:
+            seen = self.rovs[parsed.addr]
+            seen.statuses.append(time.monotonic())
+            seen.last = status
+
+    def _on_image(self, sample: zenoh.Sample) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is None or parsed.addr not in self.rovs:
+            return
+        image = messages.unpack(sample.payload.to_bytes())
+        if image.get("complete"):
+            with self._lock:
+                seen = self.rovs[parsed.addr]
+                seen.images += 1
+                seen.image_bytes += len(image.get("debt") or b"")
+
+    def _on_gpli(self, sample: zenoh.Sample) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is None or parsed.stream is not keys.GpliStream.STATE:
+            return
+        with self._lock:
+            self.plugins[f"{parsed.link}/{parsed.node}"] = messages.unpack(
+                sample.payload.to_bytes()
+            )
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        event = messages.unpack(sample.payload.to_bytes())
+        kind = event.get("event")
+        if kind == "tx":
+            return
+        direction = f"{event.get('from')}->{event.get('to')}"
+        with self._lock:
+            self.events[direction][event.get("cause") or "received"] += 1
+
+    # --- reporting ---------------------------------------------------------------------
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One row per ROV for the live table."""
+        now = time.monotonic()
+        rows = []
+        with self._lock:
+            for rov in self.scenario.rovs:
+                seen = self.rovs[rov.address]
+                age = now - seen.statuses[-1] if seen.statuses else None
+                rows.append(
+                    {
+                        "rov": rov.name,
+                        "hops": self.scenario.hops(rov.name),
+                        "statuses": len(seen.statuses),
+                        "last_status_s": None if age is None else round(age, 1),
+                        "position": None
+                        if not seen.last
+                        else (seen.last.get("x_m"), seen.last.get("y_m"), seen.last.get("z_m")),
+                        "images": seen.images,
+                    }
+                )
+        return rows
+
+    def report(self) -> dict[str, Any]:
+        """The run in the schema of ``umci sim``, for what real time can fill."""
+        duration = time.monotonic() - self.started
+        with self._lock:
+            rovs = {}
+            for rov in self.scenario.rovs:
+                seen = self.rovs[rov.address]
+                gaps = [b - a for a, b in zip(seen.statuses, seen.statuses[1:], strict=False)]
+                rovs[rov.name] = {
+                    "hops": self.scenario.hops(rov.name),
+                    "status_interval_s_mean": round(sum(gaps) / len(gaps), 3) if gaps else 0.0,
+                    "status_interval_s_max": round(max(gaps, default=0.0), 3),
+                    "image_goodput_bps": round(seen.image_bytes * 8 / duration, 2),
+                    "images_delivered": seen.images,
+                }
+            links = {
+                direction: {
+                    "frames_received": counts["received"],
+                    "lost": {c: counts[c] for c in ("ber", "collision", "range", "overflow")},
+                }
+                for direction, counts in sorted(self.events.items())
+            }
+            plugins = dict(self.plugins)
+        return {
+            "scenario": self.scenario.swarm,
+            "profile": "default",
+            "sim_seconds": round(duration, 3),
+            "wall_seconds": round(duration, 3),
+            "links": links,
+            "rovs": rovs,
+            "plugins": plugins,
+            "restarts": {c.name: c.restarts for c in self.children if c.restarts},
+            # CPU the children used, as a share of this computer's cores over the run.
+            "cpu_fraction": round(self.cpu_s / (duration * (os.cpu_count() or 1)), 3),
+        }
+
+
+def _cpu_s(pid: int) -> float:
+    """User and system CPU seconds of a running process (Linux /proc; 0 elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")

@@ -69,12 +69,31 @@ class OperatorAgent:
         self.poller = OperatorPoller(plan, clock, stack, self.sessions, self._events)
         self._last_order: dict[str, dict[str, object]] = {}
         self._queryable = session.declare_queryable(keys.rov_cmd_all(self.swarm), self._on_query)
+        # The ROVs each node's restart cuts off: itself and every ROV below it.
+        self._below = {
+            node.name: [r.name for r in scenario.rovs if node.name in scenario.path_to(r.name)]
+            for node in scenario.rovs
+        }
+        self._alive = session.liveliness().declare_subscriber(
+            keys.alive(self.swarm), self._on_alive
+        )
 
     def start(self) -> None:
         self.poller.start()
 
     def close(self) -> None:
+        self._alive.undeclare()
         self._queryable.undeclare()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        """A node (re)started: what it held is gone, so poll its subtree at once rather
+        than after the overdue time."""
+        parsed = keys.parse(str(sample.key_expr))
+        if sample.kind != zenoh.SampleKind.PUT or parsed is None or parsed.node is None:
+            return
+        for name in self._below.get(parsed.node, []):
+            log.info("%s is back: polling %s now", parsed.node, name)
+            self.clock.call_soon(self.poller.resend, name)
 
     # --- what the sessions report -------------------------------------------------------
 

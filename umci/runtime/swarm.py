@@ -29,7 +29,8 @@ from umci.config import Scenario
 from umci.runtime import messages
 from umci.runtime.zsession import open_session
 
-#: A child that dies is started again after 1 s, then 2, 4 ... up to this.
+#: A child that dies is started again after 0.2 s, then 0.4, 0.8 ... up to 30 s.
+FIRST_BACKOFF_S = 0.2
 MAX_BACKOFF_S = 30.0
 #: A child that ran this long before dying starts its backoff afresh.
 HEALTHY_S = 60.0
@@ -47,7 +48,7 @@ class Child:
     proc: subprocess.Popen[bytes] | None = None
     started: float = 0.0
     restarts: int = 0
-    backoff_s: float = 1.0
+    backoff_s: float = FIRST_BACKOFF_S
     due: float = 0.0
 
 
@@ -134,7 +135,7 @@ class Swarm:
             proc = child.proc
             if proc is not None and proc.poll() is not None:
                 if now - child.started > HEALTHY_S:
-                    child.backoff_s = 1.0
+                    child.backoff_s = FIRST_BACKOFF_S
                 child.due = now + child.backoff_s
                 notes.append(
                     f"{child.name} exited ({proc.returncode}); restarting in {child.backoff_s:g} s"

@@ -55,6 +55,14 @@ class OperatorPoller:
         for name in self.sessions:
             self._next(name)
 
+    def resend(self, name: str) -> None:
+        """Send ``name`` its next PDU now, without waiting for the overdue answer (a relay
+        on its path restarted and lost what it held)."""
+        waiting = self._waiting.pop(name, None)
+        if waiting is not None:
+            waiting.cancel()
+        self._next(name)
+
     def _arrived(self, frame: Frame) -> None:
         name = self._by_address.get(frame.src if frame.src is not None else -1)
         if name is None:

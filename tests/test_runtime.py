@@ -298,3 +298,41 @@ def test_umci_swarm_runs_supervises_and_leaves_nothing_behind(tmp_path: Path) ->
     assert back_after < 20
     assert _pids_with(endpoint) == []  # every child is gone
     assert (tmp_path / "node-bluerov.log").read_text()
+
+
+def test_the_s100_plugin_runs_unchanged_against_emulated_modems(
+    procs: Processes, tmp_path: Path
+) -> None:
+    """The HIL swap: the real serial plugin on a pty whose far side is a simulated S100."""
+    procs.start("simnet", "simnet", "--config", str(MERBOTS), "--connect", procs.endpoint)
+    ptys = {node: tmp_path / f"s100-{node}" for node in ("operator", "bluerov")}
+    for node, pty in ptys.items():
+        procs.start(f"emu-{node}", "modem-emu", "s100", "--config", str(MERBOTS), "--node", node,
+                    "--link", "rf0", "--pty", str(pty), "--connect", procs.endpoint)  # fmt: skip
+        procs.start(f"s100-{node}", "link", "s100", "--config", str(MERBOTS), "--node", node,
+                    "--link", "rf0", "--port", str(pty), "--connect", procs.endpoint)  # fmt: skip
+    watch = Listener(procs.endpoint, STATE, RX)
+    try:
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") == "up", timeout=30)
+        # The emulator's notifications are filtered out, not taken for data.
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("last_notification", "")
+                        .startswith("S100 "))  # fmt: skip
+        frames = [FRAME, encode_frame(Frame(b"with \r\n inside and 0x55 \x55", 0, 1))]
+        for frame in frames:
+            watch.session.put(TX, frame)
+            time.sleep(0.5)
+        assert wait_for(lambda: len(watch.got[RX]) == 2, timeout=10)
+        assert [data for _, data in watch.got[RX]] == frames
+        # Pull the modem's cable: the plugin says so, and resumes when it is back.
+        procs.stop("emu-operator", signal.SIGKILL)
+        assert wait_for(lambda: "lost" in (watch.last_state(STATE) or {}).get("state", ""))
+        procs.start("emu-operator", "modem-emu", "s100", "--config", str(MERBOTS), "--node",
+                    "operator", "--link", "rf0", "--pty", str(ptys["operator"]),
+                    "--connect", procs.endpoint)  # fmt: skip
+        assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") == "up", timeout=30)
+        time.sleep(1.0)
+        watch.session.put(TX, FRAME)
+        assert wait_for(lambda: len(watch.got[RX]) == 3, timeout=10)
+        assert watch.got[RX][-1][1] == FRAME
+    finally:
+        watch.close()

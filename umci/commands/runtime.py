@@ -83,6 +83,7 @@ def register(subparsers: Any) -> None:
     sim.add_argument("--link", required=True, help="the link (a scenario link the node is on)")
     _session_arguments(sim)
     sim.set_defaults(func=run_link_sim)
+    register_serial(kinds, subparsers)
 
 
 def _scenario_argument(parser: argparse.ArgumentParser) -> None:
@@ -186,18 +187,12 @@ def _log_traffic(stats: dict[str, Any]) -> None:
 
 def run_link_sim(args: argparse.Namespace) -> int:
     """Run a simulated modem until stopped."""
-    from umci.errors import ConfigError
     from umci.links.sim import SimLink
     from umci.runtime.zsession import open_session
 
     _logging()
     scenario = _scenario(args)
-    scenario.node(args.node)
-    link = scenario.link(args.link)
-    if args.node not in link.nodes:
-        raise ConfigError(
-            f"node {args.node!r} is not on link {args.link!r} ({', '.join(link.nodes)})"
-        )
+    _node_on_link(scenario, args.node, args.link)
     stop = _stop_on_signals()
     session = open_session(
         "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
@@ -404,3 +399,102 @@ def _swarm_summary(report: dict[str, Any]) -> str:
     if report["restarts"]:
         lines.append(f"  restarts: {report['restarts']}")
     return "\n".join(lines)
+
+
+def register_serial(link_kinds: Any, subparsers: Any) -> None:
+    """Add ``umci link s100`` and ``umci modem-emu s100``."""
+    s100 = link_kinds.add_parser(
+        "s100",
+        help="a WFS Seatooth S100 RF modem on a serial port",
+        description=(
+            "Own an S100 on a serial port (a device, or a pyserial URL such as "
+            "socket://host:port): write the node's frames with the CR LF the modem "
+            "needs, in 40-byte chunks paced at the air rate (unless --rtscts); read the "
+            "port through the notification filter and the deframer; publish the frames "
+            "on .../rx and the state on .../state; reopen the port when it fails."
+        ),
+    )
+    _scenario_argument(s100)
+    s100.add_argument("--node", required=True, help="the node whose modem this is")
+    s100.add_argument("--link", required=True, help="the link (a scenario link the node is on)")
+    s100.add_argument("--port", required=True, help="serial device or pyserial URL")
+    s100.add_argument("--baud", type=int, default=9600, help="serial speed (9600)")
+    s100.add_argument("--rtscts", action="store_true", help="hardware flow control: no pacing")
+    _session_arguments(s100)
+    s100.set_defaults(func=run_link_s100)
+
+    emu = subparsers.add_parser(
+        "modem-emu",
+        help="emulate a modem on a pseudo-terminal, over the channel service",
+        description="Emulate a modem's serial side on a pty, carrying traffic through umci simnet.",
+    )
+    kinds = emu.add_subparsers(dest="kind", metavar="KIND", required=True)
+    emu_s100 = kinds.add_parser(
+        "s100",
+        help="an S100: packets end with CR LF, notifications in the stream",
+        description=(
+            "Open a pty and link --pty PATH to it; what a host writes there, cut at CR LF, "
+            "goes on the simulated water as the node's modem; what the channel service "
+            "delivers comes back with CR LF. Writes a +++S100 READY notification first."
+        ),
+    )
+    _scenario_argument(emu_s100)
+    emu_s100.add_argument("--node", required=True, help="the node whose modem this is")
+    emu_s100.add_argument("--link", required=True, help="the link")
+    emu_s100.add_argument("--pty", required=True, type=Path, help="path to link to the pty")
+    _session_arguments(emu_s100)
+    emu_s100.set_defaults(func=run_emu_s100)
+
+
+def _node_on_link(scenario: config.Scenario, node: str, link_name: str) -> config.Link:
+    from umci.errors import ConfigError
+
+    scenario.node(node)
+    link = scenario.link(link_name)
+    if node not in link.nodes:
+        raise ConfigError(f"node {node!r} is not on link {link_name!r} ({', '.join(link.nodes)})")
+    return link
+
+
+def run_link_s100(args: argparse.Namespace) -> int:
+    """Run an S100 plugin until stopped."""
+    from umci.links.s100 import S100Link
+    from umci.runtime.zsession import open_session
+
+    _logging()
+    scenario = _scenario(args)
+    link = _node_on_link(scenario, args.node, args.link)
+    air = scenario.modem_of(link.name).bit_rate_bps
+    stop = _stop_on_signals()
+    session = open_session(
+        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    )
+    try:
+        plugin = S100Link(session, scenario.swarm, args.node, args.link, args.port,
+                          baud=args.baud, air_bps=air, rtscts=args.rtscts)  # fmt: skip
+        print(f"umci link s100: {args.node} on {args.link} through {args.port}", flush=True)
+        plugin.run(stop)
+    finally:
+        session.close()
+    return 0
+
+
+def run_emu_s100(args: argparse.Namespace) -> int:
+    """Run an S100 emulator until stopped."""
+    from umci.links.emulator import S100Emulator
+    from umci.runtime.zsession import open_session
+
+    _logging()
+    scenario = _scenario(args)
+    _node_on_link(scenario, args.node, args.link)
+    stop = _stop_on_signals()
+    session = open_session(
+        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    )
+    try:
+        emulator = S100Emulator(session, scenario.swarm, args.node, args.link, args.pty)
+        print(f"umci modem-emu s100: {args.node} on {args.link} at {args.pty}", flush=True)
+        emulator.run(stop)
+    finally:
+        session.close()
+    return 0

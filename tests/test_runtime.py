@@ -336,3 +336,37 @@ def test_the_s100_plugin_runs_unchanged_against_emulated_modems(
         assert watch.got[RX][-1][1] == FRAME
     finally:
         watch.close()
+
+
+TWINBOT = ROOT / "deploy" / "twinbot.yaml"
+
+
+def test_the_s2cr_plugin_runs_unchanged_against_emulated_modems(
+    procs: Processes, tmp_path: Path
+) -> None:
+    """TWINBOT's acoustic link through two real S2CR plugins and emulated modems."""
+    procs.start("simnet", "simnet", "--config", str(TWINBOT), "--connect", procs.endpoint)
+    for node in ("operator", "relay"):
+        pty = str(tmp_path / f"s2cr-{node}")
+        procs.start(f"emu-{node}", "modem-emu", "s2cr", "--config", str(TWINBOT), "--node", node,
+                    "--link", "ac0", "--pty", pty, "--connect", procs.endpoint)  # fmt: skip
+        procs.start(f"s2cr-{node}", "link", "s2cr", "--config", str(TWINBOT), "--node", node,
+                    "--link", "ac0", "--port", pty, "--connect", procs.endpoint)  # fmt: skip
+    state = keys.gpli_state("twinbot", "operator", "ac0")
+    tx = keys.gpli_tx("twinbot", "operator", "ac0")
+    rx = keys.gpli_rx("twinbot", "relay", "ac0")
+    watch = Listener(procs.endpoint, state, rx)
+    try:
+        assert wait_for(lambda: (watch.last_state(state) or {}).get("state") == "up", timeout=30)
+        small = encode_frame(Frame(b"poll \r\n", 0, 1))  # an instant message
+        large = encode_frame(Frame(bytes(range(90)), 0, 1))  # burst data
+        for frame in (small, large):
+            watch.session.put(tx, frame)
+            time.sleep(2.0)  # one at a time on the acoustic channel
+        assert wait_for(lambda: len(watch.got[rx]) == 2, timeout=20)
+        assert [data for _, data in watch.got[rx]] == [small, large]
+        # The instant message was acknowledged over the water.
+        assert wait_for(lambda: (watch.last_state(state) or {}).get("deliveredim") == 1)
+        assert (watch.last_state(state) or {}).get("tx_frames") == 2
+    finally:
+        watch.close()

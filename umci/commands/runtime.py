@@ -423,6 +423,26 @@ def register_serial(link_kinds: Any, subparsers: Any) -> None:
     _session_arguments(s100)
     s100.set_defaults(func=run_link_s100)
 
+    s2cr = link_kinds.add_parser(
+        "s2cr",
+        help="an EvoLogics S2CR acoustic modem on a serial port (AT command mode)",
+        description=(
+            "Own an S2CR on a serial port (or a pyserial URL such as socket://host:port "
+            "for the modem's TCP interface): send each frame to the next hop's modem as an "
+            "instant message (up to 64 bytes, acknowledged) or burst data, wait for OK, "
+            "retry BUSY, drop on ERROR; publish RECVIM/RECV payloads on .../rx and the "
+            "counters (delivered, failed, busy, errors) on .../state. Modem addresses are "
+            "UMCI addresses + 1."
+        ),
+    )
+    _scenario_argument(s2cr)
+    s2cr.add_argument("--node", required=True, help="the node whose modem this is")
+    s2cr.add_argument("--link", required=True, help="the link (a scenario link the node is on)")
+    s2cr.add_argument("--port", required=True, help="serial device or pyserial URL")
+    s2cr.add_argument("--baud", type=int, default=19200, help="serial speed (19200)")
+    _session_arguments(s2cr)
+    s2cr.set_defaults(func=run_link_s2cr)
+
     emu = subparsers.add_parser(
         "modem-emu",
         help="emulate a modem on a pseudo-terminal, over the channel service",
@@ -444,6 +464,21 @@ def register_serial(link_kinds: Any, subparsers: Any) -> None:
     emu_s100.add_argument("--pty", required=True, type=Path, help="path to link to the pty")
     _session_arguments(emu_s100)
     emu_s100.set_defaults(func=run_emu_s100)
+    emu_s2cr = kinds.add_parser(
+        "s2cr",
+        help="an S2CR in AT command mode: SENDIM/SEND, RECVIM/RECV, DELIVEREDIM/FAILEDIM",
+        description=(
+            "Open a pty and link --pty PATH to it; answer the S2CR's AT commands there "
+            "(AT*SENDIM, AT*SEND, AT!AL) and carry the messages through umci simnet, "
+            "acknowledging instant messages over the simulated water."
+        ),
+    )
+    _scenario_argument(emu_s2cr)
+    emu_s2cr.add_argument("--node", required=True, help="the node whose modem this is")
+    emu_s2cr.add_argument("--link", required=True, help="the link")
+    emu_s2cr.add_argument("--pty", required=True, type=Path, help="path to link to the pty")
+    _session_arguments(emu_s2cr)
+    emu_s2cr.set_defaults(func=run_emu_s2cr)
 
 
 def _node_on_link(scenario: config.Scenario, node: str, link_name: str) -> config.Link:
@@ -494,6 +529,53 @@ def run_emu_s100(args: argparse.Namespace) -> int:
     try:
         emulator = S100Emulator(session, scenario.swarm, args.node, args.link, args.pty)
         print(f"umci modem-emu s100: {args.node} on {args.link} at {args.pty}", flush=True)
+        emulator.run(stop)
+    finally:
+        session.close()
+    return 0
+
+
+def run_link_s2cr(args: argparse.Namespace) -> int:
+    """Run an S2CR plugin until stopped."""
+    from umci.links.s2cr import S2crLink
+    from umci.runtime.zsession import open_session
+
+    _logging()
+    scenario = _scenario(args)
+    _node_on_link(scenario, args.node, args.link)
+    stop = _stop_on_signals()
+    session = open_session(
+        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    )
+    try:
+        plugin = S2crLink(session, scenario, args.node, args.link, args.port, baud=args.baud)
+        print(f"umci link s2cr: {args.node} on {args.link} through {args.port}", flush=True)
+        plugin.run(stop)
+    finally:
+        session.close()
+    return 0
+
+
+def run_emu_s2cr(args: argparse.Namespace) -> int:
+    """Run an S2CR emulator until stopped."""
+    from umci.links.emulator import S2crEmulator
+    from umci.links.s2cr import modem_address
+    from umci.runtime.zsession import open_session
+
+    _logging()
+    scenario = _scenario(args)
+    link = _node_on_link(scenario, args.node, args.link)
+    stop = _stop_on_signals()
+    session = open_session(
+        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    )
+    try:
+        emulator = S2crEmulator(
+            session, scenario.swarm, args.node, args.link, args.pty,
+            address=modem_address(scenario.node(args.node).address),
+            bit_rate_bps=scenario.modem_of(link.name).bit_rate_bps,
+        )  # fmt: skip
+        print(f"umci modem-emu s2cr: {args.node} on {args.link} at {args.pty}", flush=True)
         emulator.run(stop)
     finally:
         session.close()

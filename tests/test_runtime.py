@@ -370,3 +370,18 @@ def test_the_s2cr_plugin_runs_unchanged_against_emulated_modems(
         assert (watch.last_state(state) or {}).get("tx_frames") == 2
     finally:
         watch.close()
+
+
+def test_umci_swarm_with_emulated_modems_drives_the_real_serial_plugins(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    result = subprocess.run(
+        [*UMCI, "swarm", str(MERBOTS), "--modems", "emulated", "--duration", "30", "--json",
+         "--listen", endpoint, "--logs", str(tmp_path)],
+        capture_output=True, text=True, cwd=ROOT, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["rovs"]["bluerov"]["status_interval_s_mean"] > 0
+    assert {p["device"] for p in report["plugins"].values()} == {"s100"}
+    assert all(p["state"] == "up" for p in report["plugins"].values())
+    assert (tmp_path / "modem-rf0-bluerov.log").exists()

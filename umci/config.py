@@ -135,6 +135,10 @@ class ModemModel(_Model):
     terminator_bytes: Annotated[int, Field(ge=0, le=8)] = 0
     #: Water turbidity (NTU): shortens an optical link's range (see effective_max_range_m).
     turbidity_ntu: NonNegativeFloat = 0.0
+    #: The rate its driver feeds it a packet over the serial line, when the modem sends
+    #: only once the packet's terminator has arrived (the S100 driver paces at the air
+    #: rate; None: the packet is handed over at once). A TDMA slot must allow for it.
+    feed_bps: PositiveFloat | None = None
 
     @property
     def jitter_bound_ms(self) -> float:
@@ -233,6 +237,7 @@ MODEM_CATALOGUE: Mapping[str, ModemModel] = MappingProxyType(
             mtu_bytes=MAX_MTU_BYTES,
             own_mac=False,
             terminator_bytes=2,
+            feed_bps=1900,
         ),
         # EvoLogics S2CR acoustic modem, burst data mode; it runs its own medium access.
         "s2cr-burst": ModemModel(

@@ -301,6 +301,13 @@ def register_swarm(subparsers: Any) -> None:
         help=f"where the router listens (default {DEFAULT_ENDPOINT})",
     )
     swarm.add_argument("--logs", type=Path, metavar="DIR", help="where the children's logs go")
+    swarm.add_argument(
+        "--modems",
+        choices=["sim", "emulated"],
+        default="sim",
+        help="sim: simulated modems (umci link sim); emulated: the real serial plugins "
+        "(s100 for RF, s2cr for acoustic links) on emulated modems on ptys",
+    )
     swarm.set_defaults(func=run_swarm)
 
 
@@ -320,7 +327,7 @@ def run_swarm(args: argparse.Namespace) -> int:
         path.write_text(config.packaged_text())
     scenario = config.load_scenario(path)
     stop = _stop_on_signals()
-    swarm = Swarm(scenario, path, args.listen, logs)
+    swarm = Swarm(scenario, path, args.listen, logs, emulated=args.modems == "emulated")
     print(f"umci swarm: {scenario.swarm}, {len(swarm.children)} processes, router on "
           f"{args.listen}, logs in {logs}", file=sys.stderr, flush=True)  # fmt: skip
     swarm.start()

@@ -131,7 +131,7 @@ class S100Link:
             for note in notes:
                 self.last_notification = note.decode(errors="replace")
                 self._count("notifications")
-                log.info("%s: modem says %s", self.port_name, self.last_notification)
+                log.debug("%s: modem says %s", self.port_name, self.last_notification)
             self._frames(deframer.feed(data))
 
     def _frames(self, frames: list[Any]) -> None:

@@ -1,8 +1,10 @@
 """``umci swarm``: a whole scenario as real processes on one computer, supervised.
 
 It starts a Zenoh router, the channel service, one ``umci link sim`` per node and
-link, and one ``umci node`` per node, restarts any child that dies (with a growing
-delay, so a child that cannot start does not spin), and watches the client keys
+link (or, with ``emulated``, the real serial plugin on an emulated modem: ``s100``
+for RF links, ``s2cr`` for acoustic ones), and one ``umci node`` per node; restarts
+any child that dies (with a growing delay, so a child that cannot start does not
+spin); and watches the client keys
 from its own session: every ROV's statuses and images, every link plugin's state,
 the channel's events. A live table shows them; at the end (``--duration``, Ctrl-C
 or SIGTERM) every child is stopped, none is left behind, and the report is printed
@@ -25,7 +27,7 @@ from typing import Any
 import zenoh
 
 from umci import keys
-from umci.config import Scenario
+from umci.config import Medium, Scenario
 from umci.runtime import messages
 from umci.runtime.zsession import open_session
 
@@ -65,7 +67,15 @@ class RovSeen:
 class Swarm:
     """The processes of one scenario and what their keys say."""
 
-    def __init__(self, scenario: Scenario, config_path: Path, endpoint: str, log_dir: Path):
+    def __init__(
+        self,
+        scenario: Scenario,
+        config_path: Path,
+        endpoint: str,
+        log_dir: Path,
+        *,
+        emulated: bool = False,
+    ):
         self.scenario = scenario
         self.endpoint = endpoint
         self.log_dir = log_dir
@@ -76,11 +86,23 @@ class Swarm:
         ]
         self.children.append(Child("simnet", [*umci, "simnet", *common], log_dir / "simnet.log"))
         for link in scenario.links:
+            device = _device(scenario, link.name) if emulated else "sim"
             for node in link.nodes:
+                where = ["--node", node, "--link", link.name]
+                if device != "sim":
+                    pty = log_dir / f"pty-{link.name}-{node}"
+                    self.children.append(
+                        Child(
+                            f"modem {link.name}/{node}",
+                            [*umci, "modem-emu", device, *common, *where, "--pty", str(pty)],
+                            log_dir / f"modem-{link.name}-{node}.log",
+                        )
+                    )
+                    where += ["--port", str(pty)]
                 self.children.append(
                     Child(
                         f"link {link.name}/{node}",
-                        [*umci, "link", "sim", *common, "--node", node, "--link", link.name],
+                        [*umci, "link", device, *common, *where],
                         log_dir / f"link-{link.name}-{node}.log",
                     )
                 )
@@ -267,6 +289,13 @@ class Swarm:
             # CPU the children used, as a share of this computer's cores over the run.
             "cpu_fraction": round(self.cpu_s / (duration * (os.cpu_count() or 1)), 3),
         }
+
+
+def _device(scenario: Scenario, link: str) -> str:
+    """The plugin that drives a link's emulated modems: RF is an S100, acoustic an S2CR;
+    optical links (no serial modem of their own here) stay simulated."""
+    medium = scenario.modem_of(link).medium
+    return {Medium.RF: "s100", Medium.ACOUSTIC: "s2cr"}.get(medium, "sim")
 
 
 def _cpu_s(pid: int) -> float:

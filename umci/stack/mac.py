@@ -47,12 +47,16 @@ def exchange_s(
     reply's last byte: both airtimes, both modems' latency at its worst (intrinsic
     delay and the jitter bound), propagation both ways, and a small margin.
 
-    ``worst=False`` gives the typical exchange instead: latency without jitter.
+    ``worst=False`` gives the typical exchange instead: latency without jitter. A
+    modem that sends only once its driver has fed it the whole packet
+    (``feed_bps``) adds that feeding time for both frames.
     """
     jitter = model.jitter_bound_ms if worst else 0.0
     latency = 2 * (model.intrinsic_delay_ms + jitter) / 1000
     propagation = 2 * model.propagation_ms_per_m * distance_m / 1000
     air = airtime_s(model, poll_bytes) + airtime_s(model, reply_bytes)
+    if model.feed_bps is not None:
+        air += (poll_bytes + reply_bytes + 2 * model.terminator_bytes) * 8 / model.feed_bps
     return air + latency + propagation + SLOT_MARGIN_S
 
 

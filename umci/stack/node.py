@@ -77,6 +77,8 @@ class NodeStack:
         self.deliver: Deliver = lambda frame: None
         #: Frames repaired from a single wrong bit.
         self.repaired = 0
+        #: Replies that arrived after their poll's deadline.
+        self.late_replies = 0
 
     def start(self) -> None:
         """Start polling the links this node masters."""
@@ -100,12 +102,18 @@ class NodeStack:
             self._polled(frames)
 
     def _reply(self, link: MasteredLink, frames: list[Frame]) -> None:
-        """On a link this node masters, only the polled slave talks: this is its reply."""
-        if link.master.awaiting is None:
-            return
+        """On a link this node masters, only the polled slave talks: this is its reply.
+
+        A reply that comes after its deadline (a real device path slower than the
+        link model) is still routed, so its frames are not lost; it only no longer
+        paces the polls.
+        """
         for frame in frames:
             if frame.payload:
                 self._route(frame, link.name)
+        if link.master.awaiting is None:
+            self.late_replies += 1
+            return
         idle = link.poll_bare and not any(f.payload for f in frames)
         link.master.heard(self.clock.now, idle=idle)
         self._poll(link)

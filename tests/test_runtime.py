@@ -385,3 +385,21 @@ def test_umci_swarm_with_emulated_modems_drives_the_real_serial_plugins(tmp_path
     assert {p["device"] for p in report["plugins"].values()} == {"s100"}
     assert all(p["state"] == "up" for p in report["plugins"].values())
     assert (tmp_path / "modem-rf0-bluerov.log").exists()
+
+
+def test_the_main_job_runs_the_embedded_five_rov_swarm(tmp_path: Path) -> None:
+    """The README's main command, on a free port: every ROV's status and images arrive."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    result = subprocess.run(
+        [*UMCI, "swarm", "--duration", "80", "--json", "--listen", endpoint,
+         "--logs", str(tmp_path)],
+        capture_output=True, text=True, cwd=ROOT, timeout=180,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["scenario"] == "twinbot"
+    assert set(report["rovs"]) == {"relay", "iv1", "iv2", "inspector", "scout"}
+    for name, rov in report["rovs"].items():
+        assert rov["status_interval_s_mean"] > 0, name
+        assert rov["images_delivered"] >= 1, name
+    assert report["cpu_fraction"] < 0.5

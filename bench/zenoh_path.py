@@ -23,6 +23,7 @@ from pathlib import Path
 
 from umci import keys
 from umci.runtime import messages
+from umci.runtime.swarm import cpu_seconds
 from umci.runtime.zsession import open_session
 from umci.stack.frame import Frame, encode_frame
 
@@ -113,7 +114,7 @@ def measure(endpoint: str, frames: int, children: list[subprocess.Popen[bytes]])
         time.sleep(0.002)
     with lock:
         arrived.clear()
-    cpu_before = [_cpu(c.pid) for c in children]
+    cpu_before = [cpu_seconds(c.pid) for c in children]
     start = time.perf_counter()
     for _ in range(frames):
         tx.put(frame)
@@ -125,7 +126,7 @@ def measure(endpoint: str, frames: int, children: list[subprocess.Popen[bytes]])
         time.sleep(0.01)
     with lock:
         got, last = len(arrived), (arrived[-1] if arrived else start)
-    cpu = sum(_cpu(c.pid) - b for c, b in zip(children, cpu_before, strict=True))
+    cpu = sum(cpu_seconds(c.pid) - b for c, b in zip(children, cpu_before, strict=True))
     session.close()
     latencies.sort()
     print(f"latency over {len(latencies)} single frames: median "
@@ -134,12 +135,6 @@ def measure(endpoint: str, frames: int, children: list[subprocess.Popen[bytes]])
     rate = got / (last - start) if last > start else 0.0
     print(f"throughput: {got} of {frames} frames in {last - start:.2f} s = {rate:.0f} frames/s "
           f"(the four processes used {cpu:.1f} s of CPU)")  # fmt: skip
-
-
-def _cpu(pid: int) -> float:
-    """User and system CPU seconds of a process so far (Linux /proc)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import logging
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -78,10 +79,7 @@ def register(subparsers: Any) -> None:
             "(whether the channel service is up, counters) on .../state."
         ),
     )
-    _scenario_argument(sim)
-    sim.add_argument("--node", required=True, help="the node whose modem this is")
-    sim.add_argument("--link", required=True, help="the link (a scenario link the node is on)")
-    _session_arguments(sim)
+    _device_arguments(sim)
     sim.set_defaults(func=run_link_sim)
     register_serial(kinds, subparsers)
 
@@ -103,6 +101,67 @@ def _session_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"Zenoh router to connect to (repeatable; default {DEFAULT_ENDPOINT})",
     )
     parser.add_argument("--zenoh-config", type=Path, metavar="FILE", help="a Zenoh JSON5 file")
+
+
+def _device_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of every process that stands for one node's modem on one link."""
+    _scenario_argument(parser)
+    parser.add_argument("--node", required=True, help="the node whose modem this is")
+    parser.add_argument("--link", required=True, help="the link (a scenario link the node is on)")
+    _session_arguments(parser)
+
+
+def _client(args: argparse.Namespace) -> Any:
+    """The process's client session, to the router it was told of (or the default one)."""
+    from umci.runtime.zsession import open_session
+
+    return open_session(
+        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    )
+
+
+def _run_device(
+    args: argparse.Namespace,
+    title: str,
+    make: Callable[[Any, config.Scenario, config.Link], Any],
+    where: str = "",
+) -> Any:
+    """Run a plugin or emulator of one node's modem until SIGINT or SIGTERM.
+
+    ``make(session, scenario, link)`` builds it; it must have ``run(stop)``. Returns it,
+    stopped, for a last word.
+    """
+    _logging()
+    scenario = _scenario(args)
+    link = _node_on_link(scenario, args.node, args.link)
+    stop = _stop_on_signals()
+    session = _client(args)
+    try:
+        device = make(session, scenario, link)
+        print(f"{title}: {args.node} on {args.link}{where}", flush=True)
+        device.run(stop)
+    finally:
+        session.close()
+    return device
+
+
+def _run_on_loop(
+    session: Any, body: Callable[[asyncio.AbstractEventLoop, asyncio.Event], Any]
+) -> None:
+    """Run the coroutine ``body(loop, stop)`` on an asyncio loop; ``stop`` is set by SIGINT
+    or SIGTERM; the session is closed at the end."""
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        stop = asyncio.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        await body(loop, stop)
+
+    try:
+        asyncio.run(main())
+    finally:
+        session.close()
 
 
 def _scenario(args: argparse.Namespace) -> config.Scenario:
@@ -144,19 +203,12 @@ def run_router(args: argparse.Namespace) -> int:
 def run_simnet(args: argparse.Namespace) -> int:
     """Run the channel service until stopped."""
     from umci.runtime.channel_service import ChannelService
-    from umci.runtime.zsession import open_session
 
     _logging()
     scenario = _scenario(args)
-    session = open_session(
-        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
-    )
+    session = _client(args)
 
-    async def serve() -> None:
-        loop = asyncio.get_running_loop()
-        stop = asyncio.Event()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
+    async def serve(loop: asyncio.AbstractEventLoop, stop: asyncio.Event) -> None:
         service = ChannelService(scenario, session, loop, seed=args.seed, ber=args.ber)
         links = ", ".join(service.channels)
         print(f"umci simnet: {scenario.swarm}: simulating {links}", flush=True)
@@ -169,10 +221,7 @@ def run_simnet(args: argparse.Namespace) -> int:
         finally:
             service.close()
 
-    try:
-        asyncio.run(serve())
-    finally:
-        session.close()
+    _run_on_loop(session, serve)
     return 0
 
 
@@ -188,21 +237,12 @@ def _log_traffic(stats: dict[str, Any]) -> None:
 def run_link_sim(args: argparse.Namespace) -> int:
     """Run a simulated modem until stopped."""
     from umci.links.sim import SimLink
-    from umci.runtime.zsession import open_session
 
-    _logging()
-    scenario = _scenario(args)
-    _node_on_link(scenario, args.node, args.link)
-    stop = _stop_on_signals()
-    session = open_session(
-        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    plugin = _run_device(
+        args,
+        "umci link sim",
+        lambda session, scenario, link: SimLink(session, scenario.swarm, args.node, link.name),
     )
-    try:
-        plugin = SimLink(session, scenario.swarm, args.node, args.link)
-        print(f"umci link sim: {args.node} on {args.link}", flush=True)
-        plugin.run(stop)
-    finally:
-        session.close()
     print(f"umci link sim: stopped ({plugin.state()})", file=sys.stderr)
     return 0
 
@@ -230,7 +270,6 @@ def register_node(subparsers: Any) -> None:
 def run_node(args: argparse.Namespace) -> int:
     """Run one node until stopped."""
     from umci.agents.node import NodeLinks
-    from umci.runtime.zsession import open_session
     from umci.stack.plan import Plan
     from umci.stack.profile import DEFAULT
 
@@ -238,15 +277,9 @@ def run_node(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     spec = scenario.node(args.name)
     plan = Plan(scenario, DEFAULT)
-    session = open_session(
-        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
-    )
+    session = _client(args)
 
-    async def serve() -> None:
-        loop = asyncio.get_running_loop()
-        stop = asyncio.Event()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
+    async def serve(loop: asyncio.AbstractEventLoop, stop: asyncio.Event) -> None:
         links = NodeLinks(
             scenario, plan, spec.name, session, loop, repair=DEFAULT.repair_single_bit
         )
@@ -270,10 +303,7 @@ def run_node(args: argparse.Namespace) -> int:
             agent.close()
             links.close()
 
-    try:
-        asyncio.run(serve())
-    finally:
-        session.close()
+    _run_on_loop(session, serve)
     return 0
 
 
@@ -421,13 +451,10 @@ def register_serial(link_kinds: Any, subparsers: Any) -> None:
             "on .../rx and the state on .../state; reopen the port when it fails."
         ),
     )
-    _scenario_argument(s100)
-    s100.add_argument("--node", required=True, help="the node whose modem this is")
-    s100.add_argument("--link", required=True, help="the link (a scenario link the node is on)")
+    _device_arguments(s100)
     s100.add_argument("--port", required=True, help="serial device or pyserial URL")
     s100.add_argument("--baud", type=int, default=9600, help="serial speed (9600)")
     s100.add_argument("--rtscts", action="store_true", help="hardware flow control: no pacing")
-    _session_arguments(s100)
     s100.set_defaults(func=run_link_s100)
 
     s2cr = link_kinds.add_parser(
@@ -442,12 +469,9 @@ def register_serial(link_kinds: Any, subparsers: Any) -> None:
             "UMCI addresses + 1."
         ),
     )
-    _scenario_argument(s2cr)
-    s2cr.add_argument("--node", required=True, help="the node whose modem this is")
-    s2cr.add_argument("--link", required=True, help="the link (a scenario link the node is on)")
+    _device_arguments(s2cr)
     s2cr.add_argument("--port", required=True, help="serial device or pyserial URL")
     s2cr.add_argument("--baud", type=int, default=19200, help="serial speed (19200)")
-    _session_arguments(s2cr)
     s2cr.set_defaults(func=run_link_s2cr)
 
     emu = subparsers.add_parser(
@@ -465,11 +489,8 @@ def register_serial(link_kinds: Any, subparsers: Any) -> None:
             "delivers comes back with CR LF. Writes a +++S100 READY notification first."
         ),
     )
-    _scenario_argument(emu_s100)
-    emu_s100.add_argument("--node", required=True, help="the node whose modem this is")
-    emu_s100.add_argument("--link", required=True, help="the link")
+    _device_arguments(emu_s100)
     emu_s100.add_argument("--pty", required=True, type=Path, help="path to link to the pty")
-    _session_arguments(emu_s100)
     emu_s100.set_defaults(func=run_emu_s100)
     emu_s2cr = kinds.add_parser(
         "s2cr",
@@ -480,11 +501,8 @@ def register_serial(link_kinds: Any, subparsers: Any) -> None:
             "acknowledging instant messages over the simulated water."
         ),
     )
-    _scenario_argument(emu_s2cr)
-    emu_s2cr.add_argument("--node", required=True, help="the node whose modem this is")
-    emu_s2cr.add_argument("--link", required=True, help="the link")
+    _device_arguments(emu_s2cr)
     emu_s2cr.add_argument("--pty", required=True, type=Path, help="path to link to the pty")
-    _session_arguments(emu_s2cr)
     emu_s2cr.set_defaults(func=run_emu_s2cr)
 
 
@@ -501,65 +519,43 @@ def _node_on_link(scenario: config.Scenario, node: str, link_name: str) -> confi
 def run_link_s100(args: argparse.Namespace) -> int:
     """Run an S100 plugin until stopped."""
     from umci.links.s100 import S100Link
-    from umci.runtime.zsession import open_session
 
-    _logging()
-    scenario = _scenario(args)
-    link = _node_on_link(scenario, args.node, args.link)
-    air = scenario.modem_of(link.name).bit_rate_bps
-    stop = _stop_on_signals()
-    session = open_session(
-        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
-    )
-    try:
-        plugin = S100Link(session, scenario.swarm, args.node, args.link, args.port,
-                          baud=args.baud, air_bps=air, rtscts=args.rtscts)  # fmt: skip
-        print(f"umci link s100: {args.node} on {args.link} through {args.port}", flush=True)
-        plugin.run(stop)
-    finally:
-        session.close()
+    def make(session: Any, scenario: config.Scenario, link: config.Link) -> S100Link:
+        air = scenario.modem_of(link.name).bit_rate_bps
+        return S100Link(session, scenario.swarm, args.node, link.name, args.port,
+                        baud=args.baud, air_bps=air, rtscts=args.rtscts)  # fmt: skip
+
+    _run_device(args, "umci link s100", make, f" through {args.port}")
     return 0
 
 
 def run_emu_s100(args: argparse.Namespace) -> int:
     """Run an S100 emulator until stopped."""
     from umci.links.emulator import S100Emulator
-    from umci.runtime.zsession import open_session
 
-    _logging()
-    scenario = _scenario(args)
-    _node_on_link(scenario, args.node, args.link)
-    stop = _stop_on_signals()
-    session = open_session(
-        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    _run_device(
+        args,
+        "umci modem-emu s100",
+        lambda session, scenario, link: S100Emulator(
+            session, scenario.swarm, args.node, link.name, args.pty
+        ),
+        f" at {args.pty}",
     )
-    try:
-        emulator = S100Emulator(session, scenario.swarm, args.node, args.link, args.pty)
-        print(f"umci modem-emu s100: {args.node} on {args.link} at {args.pty}", flush=True)
-        emulator.run(stop)
-    finally:
-        session.close()
     return 0
 
 
 def run_link_s2cr(args: argparse.Namespace) -> int:
     """Run an S2CR plugin until stopped."""
     from umci.links.s2cr import S2crLink
-    from umci.runtime.zsession import open_session
 
-    _logging()
-    scenario = _scenario(args)
-    _node_on_link(scenario, args.node, args.link)
-    stop = _stop_on_signals()
-    session = open_session(
-        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
+    _run_device(
+        args,
+        "umci link s2cr",
+        lambda session, scenario, link: S2crLink(
+            session, scenario, args.node, link.name, args.port, baud=args.baud
+        ),
+        f" through {args.port}",
     )
-    try:
-        plugin = S2crLink(session, scenario, args.node, args.link, args.port, baud=args.baud)
-        print(f"umci link s2cr: {args.node} on {args.link} through {args.port}", flush=True)
-        plugin.run(stop)
-    finally:
-        session.close()
     return 0
 
 
@@ -567,23 +563,13 @@ def run_emu_s2cr(args: argparse.Namespace) -> int:
     """Run an S2CR emulator until stopped."""
     from umci.links.emulator import S2crEmulator
     from umci.links.s2cr import modem_address
-    from umci.runtime.zsession import open_session
 
-    _logging()
-    scenario = _scenario(args)
-    link = _node_on_link(scenario, args.node, args.link)
-    stop = _stop_on_signals()
-    session = open_session(
-        "client", connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.zenoh_config
-    )
-    try:
-        emulator = S2crEmulator(
-            session, scenario.swarm, args.node, args.link, args.pty,
+    def make(session: Any, scenario: config.Scenario, link: config.Link) -> S2crEmulator:
+        return S2crEmulator(
+            session, scenario.swarm, args.node, link.name, args.pty,
             address=modem_address(scenario.node(args.node).address),
             bit_rate_bps=scenario.modem_of(link.name).bit_rate_bps,
         )  # fmt: skip
-        print(f"umci modem-emu s2cr: {args.node} on {args.link} at {args.pty}", flush=True)
-        emulator.run(stop)
-    finally:
-        session.close()
+
+    _run_device(args, "umci modem-emu s2cr", make, f" at {args.pty}")
     return 0

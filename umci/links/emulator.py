@@ -13,6 +13,7 @@ paper, with a simulated water path behind a real serial driver.
 
 from __future__ import annotations
 
+import abc
 import os
 import select
 import threading
@@ -31,56 +32,62 @@ STATUS = b"+++S100 LINK OK\r\n"
 NOTIFY_S = 2.0
 
 
-class S100Emulator:
-    """One emulated S100 on a pty, for one node on one link."""
+class PtyModem(abc.ABC):
+    """A modem's serial side on a pty, its radio side on the simulated water.
+
+    Opens a pty in raw mode (bytes as they are: no CR/LF translation, no echo), links
+    the given path to it so a plugin opens it as it would a device, and feeds what
+    the host writes to :meth:`from_host`; what reaches the modem through the water
+    arrives at :meth:`heard`. Closing it removes the link, as unplugging a modem
+    removes its device.
+    """
 
     def __init__(self, session: zenoh.Session, swarm: str, node: str, link: str, pty: Path):
         self.pty = pty
-        self.packets_out = 0
-        self.packets_in = 0
         self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)  # bytes as they are: no CR/LF translation, no echo
-        device = os.ttyname(self._slave)
+        tty.setraw(self._slave)
         if pty.is_symlink() or pty.exists():
             pty.unlink()
-        pty.symlink_to(device)
+        pty.symlink_to(os.ttyname(self._slave))
         self._air = session.declare_publisher(keys.simnet_air(swarm, link, node))
         self._heard = session.declare_subscriber(
             keys.simnet_heard(swarm, link, node), self._on_heard
         )
-        self._write_lock = threading.Lock()
-        self._write(READY)
-
-    def _write(self, data: bytes) -> None:
-        with self._write_lock:
-            os.write(self._master, data)
+        self._lock = threading.Lock()
 
     def _on_heard(self, sample: zenoh.Sample) -> None:
-        self.packets_in += 1
-        self._write(sample.payload.to_bytes() + TERMINATOR)
+        self.heard(sample.payload.to_bytes())
+
+    @abc.abstractmethod
+    def from_host(self, data: bytes) -> None:
+        """Bytes the host wrote to the port."""
+
+    @abc.abstractmethod
+    def heard(self, data: bytes) -> None:
+        """A transmission that reached this modem through the water."""
+
+    @abc.abstractmethod
+    def tick(self) -> None:
+        """Called about ten times a second, for what the modem does on its own."""
+
+    def write(self, data: bytes) -> None:
+        """Bytes to the host, whole (a notification never lands inside a packet)."""
+        with self._lock:
+            os.write(self._master, data)
 
     def run(self, stop: threading.Event) -> None:
-        """Carry what the host writes to the water until ``stop``."""
-        pending = b""
-        notify = time.monotonic() + NOTIFY_S
+        """Serve the host until ``stop``, then close."""
         try:
             while not stop.is_set():
-                if time.monotonic() >= notify:
-                    self._write(STATUS)
-                    notify += NOTIFY_S
+                self.tick()
                 ready, _, _ = select.select([self._master], [], [], 0.1)
                 if not ready:
                     continue
                 try:
-                    pending += os.read(self._master, 4096)
+                    data = os.read(self._master, 4096)
                 except OSError:
                     continue  # no host has the port open at the moment
-                while TERMINATOR in pending:
-                    # A frame holding CR LF goes as two packets; the far side writes
-                    # each back with CR LF, so the host's byte stream is unchanged.
-                    packet, pending = pending.split(TERMINATOR, 1)
-                    self._air.put(packet)
-                    self.packets_out += 1
+                self.from_host(data)
         finally:
             self.close()
 
@@ -93,6 +100,37 @@ class S100Emulator:
         os.close(self._slave)
 
 
+class S100Emulator(PtyModem):
+    """One emulated S100 on a pty, for one node on one link."""
+
+    def __init__(self, session: zenoh.Session, swarm: str, node: str, link: str, pty: Path):
+        super().__init__(session, swarm, node, link, pty)
+        self.packets_out = 0
+        self.packets_in = 0
+        self._pending = b""
+        self._notify = time.monotonic() + NOTIFY_S
+        self.write(READY)
+
+    def heard(self, data: bytes) -> None:
+        self.packets_in += 1
+        self.write(data + TERMINATOR)
+
+    def tick(self) -> None:
+        if time.monotonic() >= self._notify:
+            self.write(STATUS)
+            self._notify += NOTIFY_S
+
+    def from_host(self, data: bytes) -> None:
+        """Carry each packet the host ends with the terminator to the water."""
+        self._pending += data
+        while TERMINATOR in self._pending:
+            # A frame holding CR LF goes as two packets; the far side writes each back
+            # with CR LF, so the host's byte stream is unchanged.
+            packet, self._pending = self._pending.split(TERMINATOR, 1)
+            self._air.put(packet)
+            self.packets_out += 1
+
+
 #: What an emulated S2CR puts on the water before the payload: its address, the
 #: destination's, and the kind of packet (the modem's own physical header, in effect).
 IM_NOACK, IM_ACK, BURST, IM_DELIVERED = range(4)
@@ -100,7 +138,7 @@ IM_NOACK, IM_ACK, BURST, IM_DELIVERED = range(4)
 ACK_TIMEOUT_S = 5.0
 
 
-class S2crEmulator:
+class S2crEmulator(PtyModem):
     """One emulated EvoLogics S2CR on a pty (AT command mode), for one node on one link.
 
     It answers ``AT*SENDIM`` and ``AT*SEND`` with ``OK`` and puts the message on the
@@ -123,48 +161,33 @@ class S2crEmulator:
         address: int,
         bit_rate_bps: float,
     ):
-        self.pty = pty
+        super().__init__(session, swarm, node, link, pty)
         self.address = address
         self.bit_rate_bps = bit_rate_bps
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        if pty.is_symlink() or pty.exists():
-            pty.unlink()
-        pty.symlink_to(os.ttyname(self._slave))
-        self._air = session.declare_publisher(keys.simnet_air(swarm, link, node))
-        self._heard = session.declare_subscriber(
-            keys.simnet_heard(swarm, link, node), self._on_heard
-        )
-        self._lock = threading.Lock()
         self._busy_until = 0.0
-        self._waiting_ack: dict[int, threading.Timer] = {}
-
-    def _write(self, data: bytes) -> None:
-        with self._lock:
-            os.write(self._master, data)
+        # The modems whose acknowledgement is awaited, and until when.
+        self._waiting_ack: dict[int, float] = {}
+        self._buf = b""
 
     def _send(self, kind: int, dst: int, payload: bytes) -> None:
         self._air.put(bytes((self.address, dst, kind)) + payload)
 
-    def _on_heard(self, sample: zenoh.Sample) -> None:
-        data = sample.payload.to_bytes()
+    def heard(self, data: bytes) -> None:
         if len(data) < 3:
             return
         src, dst, kind, payload = data[0], data[1], data[2], data[3:]
         if dst not in (self.address, 255):
             return
         if kind == IM_DELIVERED:
-            timer = self._waiting_ack.pop(src, None)
-            if timer is not None:
-                timer.cancel()
-                self._write(f"DELIVEREDIM,{src}\r\n".encode())
+            if self._waiting_ack.pop(src, None) is not None:
+                self.write(f"DELIVEREDIM,{src}\r\n".encode())
             return
         if kind == BURST:
             head = f"RECV,{len(payload)},{src},{dst},{self.bit_rate_bps:.0f},-60,100,0,0.0,"
         else:
             flag = "ack" if kind == IM_ACK else "noack"
             head = f"RECVIM,{len(payload)},{src},{dst},{flag},0,-60,100,0.0,"
-        self._write(head.encode() + payload + b"\r\n")
+        self.write(head.encode() + payload + b"\r\n")
         if kind == IM_ACK and dst == self.address:
             self._send(IM_DELIVERED, src, b"")
 
@@ -172,7 +195,7 @@ class S2crEmulator:
         text = line.decode(errors="replace")
         if text.startswith(("AT*SENDIM,", "AT*SEND,")) and payload is not None:
             if time.monotonic() < self._busy_until:
-                self._write(b"BUSY BACKOFF\r\n")
+                self.write(b"BUSY BACKOFF\r\n")
                 return
             fields = text.split(",")
             dst = int(fields[2])
@@ -180,38 +203,25 @@ class S2crEmulator:
             if text.startswith("AT*SENDIM,"):
                 kind = IM_ACK if fields[3] == "ack" and dst != 255 else IM_NOACK
             self._busy_until = time.monotonic() + (len(payload) + 3) * 8 / self.bit_rate_bps
-            self._write(b"OK\r\n")
+            self.write(b"OK\r\n")
             self._send(kind, dst, payload)
             if kind == IM_ACK:
-                timer = threading.Timer(ACK_TIMEOUT_S, self._failed, args=(dst,))
-                timer.daemon = True
-                self._waiting_ack[dst] = timer
-                timer.start()
+                self._waiting_ack[dst] = time.monotonic() + ACK_TIMEOUT_S
         elif text.startswith("AT!AL"):
             self.address = int(text[5:])
-            self._write(b"OK\r\n")
+            self.write(b"OK\r\n")
         else:
-            self._write(b"ERROR NOT SUPPORTED\r\n")
+            self.write(b"ERROR NOT SUPPORTED\r\n")
 
-    def _failed(self, dst: int) -> None:
-        if self._waiting_ack.pop(dst, None) is not None:
-            self._write(f"FAILEDIM,{dst}\r\n".encode())
+    def tick(self) -> None:
+        """Report the instant messages whose acknowledgement did not come in time."""
+        now = time.monotonic()
+        for dst, deadline in list(self._waiting_ack.items()):
+            if now >= deadline and self._waiting_ack.pop(dst, None) is not None:
+                self.write(f"FAILEDIM,{dst}\r\n".encode())
 
-    def run(self, stop: threading.Event) -> None:
-        """Answer the host's commands until ``stop``."""
-        buf = b""
-        try:
-            while not stop.is_set():
-                ready, _, _ = select.select([self._master], [], [], 0.1)
-                if not ready:
-                    continue
-                try:
-                    buf += os.read(self._master, 4096)
-                except OSError:
-                    continue
-                buf = self._commands(buf)
-        finally:
-            self.close()
+    def from_host(self, data: bytes) -> None:
+        self._buf = self._commands(self._buf + data)
 
     def _commands(self, buf: bytes) -> bytes:
         """Carry out every whole command in ``buf``; what is left of it."""
@@ -235,13 +245,3 @@ class S2crEmulator:
             line, buf = buf[:end], buf[end + 1 :].lstrip(b"\n")
             if line:
                 self._command(line, None)
-
-    def close(self) -> None:
-        for timer in self._waiting_ack.values():
-            timer.cancel()
-        self._heard.undeclare()
-        self._air.undeclare()
-        if self.pty.is_symlink():
-            self.pty.unlink()
-        os.close(self._master)
-        os.close(self._slave)

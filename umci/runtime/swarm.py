@@ -172,7 +172,7 @@ class Swarm:
 
     def stop(self) -> None:
         """Stop every child: SIGTERM, then SIGKILL for those still running."""
-        self.cpu_s = sum(_cpu_s(c.proc.pid) for c in self.children if c.proc is not None)
+        self.cpu_s = sum(cpu_seconds(c.proc.pid) for c in self.children if c.proc is not None)
         if self._session is not None:
             self._session.close()
             self._session = None
@@ -298,7 +298,7 @@ def _device(scenario: Scenario, link: str) -> str:
     return {Medium.RF: "s100", Medium.ACOUSTIC: "s2cr"}.get(medium, "sim")
 
 
-def _cpu_s(pid: int) -> float:
+def cpu_seconds(pid: int) -> float:
     """User and system CPU seconds of a running process (Linux /proc; 0 elsewhere)."""
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()

@@ -1,0 +1,135 @@
+"""What every serial modem plugin does, whatever the modem: the port's life and the state key.
+
+A plugin owns one port (a device, or a pyserial URL such as ``socket://host:port``)
+between it and a node's GPLI keys of one link. The node's ``tx`` frames wait in a
+small outbox while the port is up and are dropped and counted while it is not (a
+modem with its cable pulled loses them; queueing them for later would deliver stale
+orders). A port that cannot be opened, or fails, is reported on ``state`` and
+reopened after 0.2 s, then a doubling delay up to 5 s, without restarting anything.
+Subclasses say how to talk to their modem (:meth:`SerialPlugin.serve`).
+"""
+
+from __future__ import annotations
+
+import abc
+import logging
+import queue
+import threading
+from collections import Counter
+from typing import Any
+
+import serial
+import zenoh
+
+from umci import keys
+from umci.runtime import messages
+
+log = logging.getLogger(__name__)
+
+#: Reopening a lost port: after 0.2 s, then doubling up to this.
+MAX_RETRY_S = 5.0
+STATE_INTERVAL_S = 1.0
+#: Frames the node may have waiting for the modem before the newest are refused.
+OUTBOX = 16
+
+
+class SerialPlugin(abc.ABC):
+    """One modem on one serial port, as a node's GPLI on one link."""
+
+    #: The ``device`` the state key names.
+    DEVICE = "serial"
+
+    def __init__(
+        self, session: zenoh.Session, swarm: str, node: str, link: str, port: str, baud: int
+    ):
+        self.port_name, self.baud, self.link = port, baud, link
+        self.counts: Counter[str] = Counter()
+        self.state = "opening"
+        self._outbox: queue.Queue[bytes] = queue.Queue(OUTBOX)
+        self._lock = threading.Lock()
+        self._rx = session.declare_publisher(keys.gpli_rx(swarm, node, link))
+        self._state_pub = session.declare_publisher(
+            keys.gpli_state(swarm, node, link), encoding=zenoh.Encoding(messages.MSGPACK)
+        )
+        self._tx = session.declare_subscriber(keys.gpli_tx(swarm, node, link), self._on_tx)
+
+    # --- to be given by each modem ------------------------------------------------------
+
+    def open(self) -> serial.Serial:
+        """Open the port as this modem needs it."""
+        return serial.serial_for_url(self.port_name, baudrate=self.baud, timeout=0.05)
+
+    @abc.abstractmethod
+    def serve(self, port: serial.Serial, stop: threading.Event) -> None:
+        """Talk to the modem until ``stop``; raise SerialException or OSError if it fails."""
+
+    def details(self) -> dict[str, Any]:
+        """What this modem adds to the state key."""
+        return {}
+
+    # --- shared -------------------------------------------------------------------------
+
+    def _on_tx(self, sample: zenoh.Sample) -> None:
+        if self.state != "up":
+            self._count("tx_dropped")
+            return
+        try:
+            self._outbox.put_nowait(sample.payload.to_bytes())
+        except queue.Full:
+            self._count("tx_overflow")
+
+    def _count(self, what: str, n: int = 1) -> None:
+        with self._lock:
+            self.counts[what] += n
+
+    def _next_packet(self) -> bytes | None:
+        """The node's next frame for the modem, if one waits."""
+        try:
+            return self._outbox.get_nowait()
+        except queue.Empty:
+            return None
+
+    def run(self, stop: threading.Event) -> None:
+        """Own the port until ``stop``: open, serve, and reopen when it fails."""
+        threading.Thread(target=self._publish_state, args=(stop,), daemon=True).start()
+        retry = 0.2
+        while not stop.is_set():
+            try:
+                port = self.open()
+            except (serial.SerialException, OSError) as exc:
+                self._set_state(f"device lost: {exc}")
+                stop.wait(retry)
+                retry = min(retry * 2, MAX_RETRY_S)
+                continue
+            retry = 0.2
+            try:
+                self.serve(port, stop)
+            except (serial.SerialException, OSError) as exc:
+                self._set_state(f"device lost: {exc}")
+                self._count("device_lost")
+            finally:
+                port.close()
+        self._tx.undeclare()
+
+    def _set_state(self, state: str) -> None:
+        if state != self.state:
+            log.info("%s: %s", self.port_name, state)
+        self.state = state
+        self._state_pub.put(messages.pack(self.snapshot()))
+
+    def snapshot(self) -> dict[str, Any]:
+        """What the ``state`` key says."""
+        with self._lock:
+            counts = dict(self.counts)
+        return {
+            "device": self.DEVICE,
+            "port": self.port_name,
+            "link": self.link,
+            "state": self.state,
+            **self.details(),
+            **counts,
+        }
+
+    def _publish_state(self, stop: threading.Event) -> None:
+        while not stop.wait(STATE_INTERVAL_S):
+            self._state_pub.put(messages.pack(self.snapshot()))

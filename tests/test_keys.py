@@ -18,6 +18,7 @@ def test_every_key_builds_and_parses_back() -> None:
         (keys.rov_image("twinbot", 14), keys.KeyKind.ROV_IMAGE),
         (keys.rov_cmd("twinbot", 1, keys.Command.GOTO), keys.KeyKind.ROV_CMD),
         (keys.simnet_events("twinbot"), keys.KeyKind.SIMNET_EVENTS),
+        (keys.simnet_stats("twinbot"), keys.KeyKind.SIMNET_STATS),
         (keys.simnet_air("twinbot", "rf1", "iv1"), keys.KeyKind.SIMNET_FRAME),
         (keys.simnet_heard("twinbot", "rf1", "iv1"), keys.KeyKind.SIMNET_FRAME),
     ]

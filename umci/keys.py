@@ -18,6 +18,7 @@ address in decimal)::
     umci/<swarm>/rov/<addr>/cmd/<command>   commands from clients to the operator agent
     umci/<swarm>/simnet/events              channel events of the simulated media (msgpack)
     umci/<swarm>/simnet/alive               liveliness token of the channel service
+    umci/<swarm>/simnet/stats               queryable: traffic per link direction (msgpack)
     umci/<swarm>/simnet/<link>/<node>/air   frames a node's simulated modem sends (bytes)
     umci/<swarm>/simnet/<link>/<node>/heard frames it receives from the simulated water
 
@@ -73,6 +74,7 @@ class KeyKind(str, enum.Enum):
     ROV_IMAGE = "rov_image"
     ROV_CMD = "rov_cmd"
     SIMNET_EVENTS = "simnet_events"
+    SIMNET_STATS = "simnet_stats"
     SIMNET_FRAME = "simnet_frame"
 
 
@@ -186,6 +188,11 @@ def simnet_events(swarm: str) -> str:
     return f"{swarm_prefix(swarm)}/simnet/events"
 
 
+def simnet_stats(swarm: str) -> str:
+    """The channel service's traffic figures, answered to a query (``umci sim``'s links)."""
+    return f"{swarm_prefix(swarm)}/simnet/stats"
+
+
 def simnet_water(swarm: str, link: str, node: str, stream: WaterStream) -> str:
     """One side of a node's simulated modem on one link."""
     return (
@@ -243,6 +250,8 @@ def parse(key: str) -> ParsedKey | None:
         return None
     if rest == ["simnet", "events"]:
         return ParsedKey(KeyKind.SIMNET_EVENTS, swarm)
+    if rest == ["simnet", "stats"]:
+        return ParsedKey(KeyKind.SIMNET_STATS, swarm)
     if rest == ["simnet", "alive"]:
         return ParsedKey(KeyKind.ALIVE, swarm, node="simnet")
     if len(rest) == 4 and rest[0] == "simnet" and rest[3] in WaterStream._value2member_map_:

@@ -1,23 +1,30 @@
 """What every node process has: its stack on the wall clock, its links as GPLI keys.
 
-The node's :class:`~umci.stack.node.NodeStack` runs on the asyncio loop
-(:class:`~umci.runtime.clock.RealTimeClock`); each of its links is the pair of GPLI
-keys its link plugin serves: the stack's transmissions go out on
-``<node>/gpli/<link>/tx``, and what the plugin hands up on ``…/rx`` goes into the
-stack, moved from Zenoh's thread to the loop. A liveliness token says the node runs.
+Each of the node's links is the pair of GPLI keys its link plugin serves:
+transmissions go out on ``<node>/gpli/<link>/tx``, and what the plugin hands up on
+``…/rx`` is moved from Zenoh's thread to the asyncio loop
+(:class:`~umci.runtime.clock.RealTimeClock`) and into the stack. On a multi-hop
+scenario that stack is the node's :class:`~umci.stack.node.NodeStack` (routes, TDMA,
+queues); on a one-link scenario (MERBOTS) there is nothing to route and the
+operator's fixed cycle (:mod:`umci.stack.cycle`) is the medium access, as in the
+virtual-time world: the agents then take the link's packets themselves. A
+liveliness token says the node runs.
 """
 
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Callable
 
 import zenoh
 
 from umci import keys
 from umci.config import Scenario
 from umci.runtime.clock import RealTimeClock
+from umci.stack.cycle import OneLink, is_one_link
 from umci.stack.node import NodeStack
 from umci.stack.plan import Plan
+from umci.stack.profile import Profile
 
 
 class NodeLinks:
@@ -30,8 +37,7 @@ class NodeLinks:
         name: str,
         session: zenoh.Session,
         loop: asyncio.AbstractEventLoop,
-        *,
-        repair: bool,
+        profile: Profile,
     ):
         self.swarm = scenario.swarm
         self.name = name
@@ -41,20 +47,45 @@ class NodeLinks:
         self._tx = {
             link: session.declare_publisher(keys.gpli_tx(self.swarm, name, link)) for link in links
         }
-        self.stack = NodeStack(plan, name, self.clock, self._transmit, repair=repair)
+        #: The one link's profile and modem (None: a multi-hop scenario, see the module).
+        self.one_link = (
+            OneLink(profile, scenario.modem_of(links[0])) if is_one_link(scenario) else None
+        )
+        self.stack = (
+            None
+            if self.one_link
+            else NodeStack(plan, name, self.clock, self.transmit, repair=profile.repair_single_bit)
+        )
+        #: ``receive(link, packet)``: where what a link plugin hands up goes, on the loop.
+        self.receive: Callable[[str, bytes], None] = (
+            self.stack.receive if self.stack else lambda link, packet: None
+        )
         self._subscribers = [
             session.declare_subscriber(
                 keys.gpli_rx(self.swarm, name, link),
                 lambda sample, link=link: self.clock.call_soon(
-                    self.stack.receive, link, sample.payload.to_bytes()
+                    self._received, link, sample.payload.to_bytes()
                 ),
             )
             for link in links
         ]
         self._token = session.liveliness().declare_token(keys.alive(self.swarm, name))
 
-    def _transmit(self, link: str, packet: bytes) -> None:
+    @property
+    def names(self) -> list[str]:
+        """The node's links."""
+        return list(self._tx)
+
+    def start(self) -> None:
+        if self.stack is not None:
+            self.stack.start()
+
+    def transmit(self, link: str, packet: bytes) -> None:
+        """One transmission on ``link`` (handed to its plugin)."""
         self._tx[link].put(packet)
+
+    def _received(self, link: str, packet: bytes) -> None:
+        self.receive(link, packet)
 
     def close(self) -> None:
         for subscriber in self._subscribers:

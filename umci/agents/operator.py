@@ -1,4 +1,8 @@
-"""The operator agent: one self-clocked RCP session per ROV, and the client keys.
+"""The operator agent: one RCP session per ROV, and the client keys.
+
+The sessions are self-clocked over the node stack on a multi-hop scenario
+(:class:`~umci.stack.poller.OperatorPoller`) and polled in turn on the fixed cycle of
+a one-link one (:class:`~umci.stack.cycle.OperatorCycle`), as in virtual time.
 
 Statuses go out on ``rov/<addr>/status``, images on ``rov/<addr>/image`` (every newly
 contiguous prefix, then the whole image, as DEBT bytes and a PNG rendering), and
@@ -15,12 +19,12 @@ import zenoh
 
 from umci import keys
 from umci.agents.commands import CommandError, apply, parse_payload
+from umci.agents.node import NodeLinks
 from umci.codecs import debt
 from umci.errors import DecodeError
 from umci.frame_json import status_to_json
 from umci.runtime import messages
-from umci.runtime.clock import RealTimeClock
-from umci.stack.node import NodeStack
+from umci.stack.cycle import OperatorCycle
 from umci.stack.operator_session import (
     ImageDelivered,
     ImageProgress,
@@ -38,35 +42,49 @@ log = logging.getLogger(__name__)
 
 
 class OperatorAgent:
-    """The operator's sessions on its node stack, served to clients over Zenoh."""
+    """The operator's sessions on its links, served to clients over Zenoh."""
 
-    def __init__(
-        self,
-        plan: Plan,
-        profile: Profile,
-        session: zenoh.Session,
-        clock: RealTimeClock,
-        stack: NodeStack,
-    ):
+    def __init__(self, plan: Plan, profile: Profile, session: zenoh.Session, links: NodeLinks):
+        debt.warm_up()
         scenario = plan.scenario
         self.swarm = scenario.swarm
         self.session = session
-        self.clock = clock
+        self.clock = clock = links.clock
         self.address = {rov.name: rov.address for rov in scenario.rovs}
         self.by_address = {rov.address: rov.name for rov in scenario.rovs}
-        self.sessions = {
-            rov.name: OperatorSession(
-                OperatorParams(
-                    trunk_len=plan.trunk[rov.name],
-                    compact_sticks=profile.compact_sticks,
-                    accept_timeout_s=plan.accept_timeout_s(
-                        rov.name, OperatorParams().accept_timeout_s
-                    ),
-                )
+        self.poller: OperatorPoller | None = None
+        self.driver: OperatorPoller | OperatorCycle
+        if links.one_link is not None:
+            one_link, link = links.one_link, links.names[0]
+            params = one_link.operator_params()
+            self.sessions = {rov.name: OperatorSession(params) for rov in scenario.rovs}
+            cycle = OperatorCycle(
+                one_link,
+                clock,
+                self.sessions,
+                self.address,
+                lambda packet: links.transmit(link, packet),
+                self._events,
             )
-            for rov in scenario.rovs
-        }
-        self.poller = OperatorPoller(plan, clock, stack, self.sessions, self._events)
+            links.receive = lambda _link, packet: cycle.receive(packet)
+            self.driver = cycle
+        else:
+            assert links.stack is not None
+            self.sessions = {
+                rov.name: OperatorSession(
+                    OperatorParams(
+                        trunk_len=plan.trunk[rov.name],
+                        compact_sticks=profile.compact_sticks,
+                        accept_timeout_s=plan.accept_timeout_s(
+                            rov.name, OperatorParams().accept_timeout_s
+                        ),
+                    )
+                )
+                for rov in scenario.rovs
+            }
+            self.driver = self.poller = OperatorPoller(
+                plan, clock, links.stack, self.sessions, self._events
+            )
         self._last_order: dict[str, dict[str, object]] = {}
         self._queryable = session.declare_queryable(keys.rov_cmd_all(self.swarm), self._on_query)
         # The ROVs each node's restart cuts off: itself and every ROV below it.
@@ -79,7 +97,7 @@ class OperatorAgent:
         )
 
     def start(self) -> None:
-        self.poller.start()
+        self.driver.start()
 
     def close(self) -> None:
         self._alive.undeclare()
@@ -91,6 +109,8 @@ class OperatorAgent:
         parsed = keys.parse(str(sample.key_expr))
         if sample.kind != zenoh.SampleKind.PUT or parsed is None or parsed.node is None:
             return
+        if self.poller is None:
+            return  # the fixed cycle polls every ROV every few cycles anyway
         for name in self._below.get(parsed.node, []):
             log.info("%s is back: polling %s now", parsed.node, name)
             self.clock.call_soon(self.poller.resend, name)

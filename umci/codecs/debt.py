@@ -427,3 +427,15 @@ def _to_image(planes: list[np.ndarray], info: StreamInfo) -> np.ndarray:
     cb = cv2.resize(pixels[1], size, interpolation=cv2.INTER_LINEAR)
     cr = cv2.resize(pixels[2], size, interpolation=cv2.INTER_LINEAR)
     return cv2.cvtColor(np.dstack([pixels[0], cr, cb]), cv2.COLOR_YCrCb2BGR)
+
+
+def warm_up() -> None:
+    """Load (or compile) the coder's kernels now.
+
+    The first encode or decode of a process takes about half a second while numba
+    loads its cache; a real-time agent calls this before its first cycle rather
+    than be that late with a reply.
+    """
+    texture = np.add.outer(np.arange(32), 3 * np.arange(32)).astype(np.uint8)
+    decode(encode(texture, 64))
+

@@ -280,23 +280,24 @@ def run_node(args: argparse.Namespace) -> int:
     session = _client(args)
 
     async def serve(loop: asyncio.AbstractEventLoop, stop: asyncio.Event) -> None:
-        links = NodeLinks(
-            scenario, plan, spec.name, session, loop, repair=DEFAULT.repair_single_bit
-        )
+        links = NodeLinks(scenario, plan, spec.name, session, loop, DEFAULT)
         agent: Any
         if spec.role.value == "operator":
             from umci.agents.operator import OperatorAgent
 
-            agent = OperatorAgent(plan, DEFAULT, session, links.clock, links.stack)
+            agent = OperatorAgent(plan, DEFAULT, session, links)
         else:
             from umci.agents.rov import RovAgent
 
-            agent = RovAgent(plan, DEFAULT, spec, session, links.clock, links.stack, seed=args.seed)
+            agent = RovAgent(plan, DEFAULT, spec, session, links, seed=args.seed)
         agent.start()
-        links.stack.start()
-        downlinks = ", ".join(links.stack.links) or "none"
-        print(f"umci node: {spec.name} ({spec.role.value}), masters {downlinks}, "
-              f"upstream {links.stack.up or 'none'}", flush=True)  # fmt: skip
+        links.start()
+        if links.stack is None:
+            medium = f"the operator's fixed cycle on {links.names[0]}"
+        else:
+            downlinks = ", ".join(links.stack.links) or "none"
+            medium = f"masters {downlinks}, upstream {links.stack.up or 'none'}"
+        print(f"umci node: {spec.name} ({spec.role.value}), {medium}", flush=True)
         try:
             await stop.wait()
         finally:

@@ -7,8 +7,10 @@ wall clock (:class:`~umci.runtime.clock.RealTimeClock`) instead of the virtual o
 What a node's simulated modem transmits arrives on
 ``simnet/<link>/<node>/air``; what reaches a modem leaves on
 ``simnet/<link>/<node>/heard`` (attachment: the sender); every channel event goes to
-``simnet/events``. Positions are the scenario's until a node publishes its
-``<node>/nav/pose``.
+``simnet/events``, and a query on ``simnet/stats`` gets each link direction's
+traffic in the schema of ``umci sim``'s report (throughput, delay, jitter,
+inter-arrival), so real and virtual time can be compared figure by figure.
+Positions are the scenario's until a node publishes its ``<node>/nav/pose``.
 
 Zenoh's callbacks run on its own threads; they only hand the bytes to the asyncio
 loop, where all the channel state lives.
@@ -30,6 +32,7 @@ from umci.errors import DecodeError
 from umci.runtime import messages
 from umci.runtime.clock import RealTimeClock
 from umci.simnet.channel import Channel
+from umci.simnet.report import direction_report
 from umci.stack.frame import Framing, encode_frame, split_packet
 from umci.stack.recovery import Position
 
@@ -86,6 +89,9 @@ class ChannelService:
             session.declare_subscriber(keys.simnet_air_all(self.swarm), self._on_air),
             session.declare_subscriber(keys.nav_pose_all(self.swarm), self._on_pose),
         ]
+        self._stats = session.declare_queryable(keys.simnet_stats(self.swarm), self._on_stats)
+        #: When the first transmission came: throughputs are over the time since then.
+        self.first_tx: float | None = None
         self._token = session.liveliness().declare_token(keys.simnet_alive(self.swarm))
 
     def close(self) -> None:
@@ -93,6 +99,7 @@ class ChannelService:
         for subscriber in self._subscribers:
             subscriber.undeclare()
         self._token.undeclare()
+        self._stats.undeclare()
         self._events_listener.undeclare()
         self._events.undeclare()
 
@@ -113,6 +120,9 @@ class ChannelService:
             return
         self.clock.call_soon(self._pose, parsed.node, sample.payload.to_bytes())
 
+    def _on_stats(self, query: zenoh.Query) -> None:
+        self.clock.call_soon(self._answer_stats, query)
+
     # --- on the loop -------------------------------------------------------------------
 
     def _air(self, link: str, node: str, packet: bytes) -> None:
@@ -123,8 +133,14 @@ class ChannelService:
             return
         found, _ = split_packet(packet, Framing.UMCI)
         frames = [encode_frame(f) for f in found]
-        if sum(map(len, frames)) != len(packet):
-            frames = [packet]  # not (only) UMCI frames: carry the bytes as they are
+        body = b"".join(frames)
+        if frames and packet.endswith(body):
+            # A device header before the frames (the emulated S2CR's) rides with the first.
+            frames[0] = packet[: len(packet) - len(body)] + frames[0]
+        else:
+            frames = [packet]  # not UMCI frames: carry the bytes as they are
+        if self.first_tx is None:
+            self.first_tx = self.clock.now
         channel.send(node, *frames)
 
     def _pose(self, node: str, data: bytes) -> None:
@@ -147,6 +163,25 @@ class ChannelService:
     def _event(self, event: dict[str, Any]) -> None:
         if self._events_wanted:
             self._events.put(messages.pack(event))
+
+    def _answer_stats(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(query.key_expr, messages.pack(self.report()))
+        finally:
+            query.drop()
+
+    def report(self) -> dict[str, Any]:
+        """Each link direction's figures since the first transmission, as ``umci sim``
+        reports them."""
+        duration = self.clock.now - self.first_tx if self.first_tx is not None else 0.0
+        return {
+            "duration_s": round(duration, 3),
+            "links": {
+                key: direction_report(s, duration) if duration > 0 else {}
+                for channel in self.channels.values()
+                for key, s in channel.stats.items()
+            },
+        }
 
     def stats(self) -> dict[str, Any]:
         """Frames sent, received and lost per direction of every link."""

@@ -19,7 +19,6 @@ import subprocess
 import sys
 import threading
 import time
-from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,8 @@ MAX_BACKOFF_S = 30.0
 HEALTHY_S = 60.0
 #: How long a child may take to stop after SIGTERM before it is killed.
 STOP_TIMEOUT_S = 10.0
+#: How long the report waits for the channel service's figures.
+STATS_TIMEOUT_S = 5.0
 
 
 @dataclass
@@ -116,7 +117,7 @@ class Swarm:
             )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
         self.plugins: dict[str, dict[str, Any]] = {}
-        self.events: dict[str, Counter[str]] = defaultdict(Counter)
+        self.channel: dict[str, Any] = {}
         self._lock = threading.Lock()
         self._session: zenoh.Session | None = None
         self.started = time.monotonic()
@@ -139,7 +140,6 @@ class Swarm:
                 f"{keys.swarm_prefix(swarm)}/rov/*/image", self._on_image
             ),
             self._session.declare_subscriber(keys.gpli_all(swarm), self._on_gpli),
-            self._session.declare_subscriber(keys.simnet_events(swarm), self._on_event),
         ]
 
     def _spawn(self, child: Child) -> None:
@@ -174,6 +174,7 @@ class Swarm:
         """Stop every child: SIGTERM, then SIGKILL for those still running."""
         self.cpu_s = sum(cpu_seconds(c.proc.pid) for c in self.children if c.proc is not None)
         if self._session is not None:
+            self.channel = self._channel_report(self._session)
             self._session.close()
             self._session = None
         running = [
@@ -221,14 +222,13 @@ class Swarm:
                 sample.payload.to_bytes()
             )
 
-    def _on_event(self, sample: zenoh.Sample) -> None:
-        event = messages.unpack(sample.payload.to_bytes())
-        kind = event.get("event")
-        if kind == "tx":
-            return
-        direction = f"{event.get('from')}->{event.get('to')}"
-        with self._lock:
-            self.events[direction][event.get("cause") or "received"] += 1
+    def _channel_report(self, session: zenoh.Session) -> dict[str, Any]:
+        """The channel service's traffic figures (empty when it does not answer)."""
+        for reply in session.get(keys.simnet_stats(self.scenario.swarm), timeout=STATS_TIMEOUT_S):
+            if reply.ok is not None:
+                report: dict[str, Any] = messages.unpack(reply.ok.payload.to_bytes())
+                return report
+        return {}
 
     # --- reporting ---------------------------------------------------------------------
 
@@ -257,6 +257,8 @@ class Swarm:
     def report(self) -> dict[str, Any]:
         """The run in the schema of ``umci sim``, for what real time can fill."""
         duration = time.monotonic() - self.started
+        # Rates over the time traffic flowed (the children take a few seconds to start).
+        traffic = self.channel.get("duration_s") or duration
         with self._lock:
             rovs = {}
             for rov in self.scenario.rovs:
@@ -266,23 +268,18 @@ class Swarm:
                     "hops": self.scenario.hops(rov.name),
                     "status_interval_s_mean": round(sum(gaps) / len(gaps), 3) if gaps else 0.0,
                     "status_interval_s_max": round(max(gaps, default=0.0), 3),
-                    "image_goodput_bps": round(seen.image_bytes * 8 / duration, 2),
+                    "image_goodput_bps": round(seen.image_bytes * 8 / traffic, 2),
                     "images_delivered": seen.images,
                 }
-            links = {
-                direction: {
-                    "frames_received": counts["received"],
-                    "lost": {c: counts[c] for c in ("ber", "collision", "range", "overflow")},
-                }
-                for direction, counts in sorted(self.events.items())
-            }
             plugins = dict(self.plugins)
         return {
             "scenario": self.scenario.swarm,
             "profile": "default",
             "sim_seconds": round(duration, 3),
             "wall_seconds": round(duration, 3),
-            "links": links,
+            # The channel service's figures, over the time since the first transmission.
+            "links": self.channel.get("links", {}),
+            "traffic_seconds": round(traffic, 3),
             "rovs": rovs,
             "plugins": plugins,
             "restarts": {c.name: c.restarts for c in self.children if c.restarts},

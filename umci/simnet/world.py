@@ -28,17 +28,14 @@ from umci.simnet.channel import Channel
 from umci.simnet.report import Recorder, direction_report, run_header
 from umci.simnet.rov import DEFAULT_IMAGE_BYTES, SimRov, node_position
 from umci.simnet.scheduler import Scheduler
-from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
+from umci.stack.cycle import OneLink, OperatorCycle, is_one_link
+from umci.stack.frame import OPERATOR_ADDRESS, Framing
 from umci.stack.operator_session import (
-    OperatorParams,
     OperatorSession,
 )
 from umci.stack.orders import GoTo, ImageSettings, KeepOrientation, Move, NavMode
 from umci.stack.profile import PROFILES, Profile
 from umci.stack.recovery import Position
-from umci.stack.rov_session import (
-    RovParams,
-)
 
 Trace = Callable[[dict[str, Any]], None]
 #: The bulk script's images: the largest an image may be (64 trunks).
@@ -63,23 +60,19 @@ class SimOptions:
 
 def _sim_rov(world: World, node: Node) -> SimRov:
     """A ROV whose PDUs go straight onto the world's one link."""
-    profile, model = world.profile, world.channel.model
 
     def send(pdus: list[bytes]) -> None:
         if pdus:
-            frames = [world.frame(pdu, node.address, 0) for pdu in pdus]
-            world.channel.send(node.name, *frames)
+            world.channel.send(node.name, *world.link.packet(pdus, node.address, OPERATOR_ADDRESS))
 
-    params = RovParams(
-        trunk_len=world.trunk_len,
-        report_recovery=profile.report_recovery,
-        hold_interval_s=world.channel.airtime(profile.rov_frame_max(world.trunk_len))
-        + model.intrinsic_delay_ms / 1000,
-        pipelined=profile.pipelined,
-        burst_group=profile.burst_group(model, world.trunk_len),
-        burst_interval_s=profile.burst_interval_s(model, world.trunk_len),
+    return SimRov(
+        world.scheduler,
+        node,
+        world.link.rov_params(),
+        seed=world.options.seed,
+        send=send,
+        log=world.log,
     )
-    return SimRov(world.scheduler, node, params, seed=world.options.seed, send=send, log=world.log)
 
 
 class OperatorScript:
@@ -198,50 +191,31 @@ class World:
             terminator_bytes=model.terminator_bytes,
             trace=options.trace,
         )
-        self.cycle_s = self.profile.cycle_s(model)
-        self.trunk_len = self.profile.trunk(model)
+        self.link = OneLink(self.profile, model)
+        self.repaired = 0
         self.operator_name = operator.name
         self.operator_position = node_position(operator)
-        burst_reply_s, burst_gap_s = self.profile.burst_wait_s(model, self.trunk_len)
-        params = OperatorParams(
-            trunk_len=self.trunk_len,
-            burst_reply_s=burst_reply_s,
-            burst_gap_s=burst_gap_s,
-            burst_group=self.profile.burst_group(model, self.trunk_len),
-            compact_sticks=self.profile.compact_sticks,
-        )
+        params = self.link.operator_params()
         self.sessions = {rov.name: OperatorSession(params) for rov in scenario.rovs}
-        self.repaired = 0
         for node in scenario.rovs:
             self.rovs[node.name] = _sim_rov(self, node)
         self.recorder = Recorder(self.rovs, self.log)
         script = OperatorScript(self)
         for node in scenario.rovs:
             script.start(node, self.sessions[node.name])
-        self._poll_order = [r.name for r in scenario.rovs]
-        self._turn = 0
-        self.scheduler.at(self.cycle_s, self._cycle)
-
-    # --- frames --------------------------------------------------------------------
-
-    def frame(self, pdu: bytes, src: int, dst: int) -> bytes:
-        if self.profile.framing is Framing.UMCI:
-            return encode_frame(Frame(pdu, src, dst), Framing.UMCI)
-        return encode_frame(Frame(pdu), self.profile.framing)
-
-    def payloads(self, packet: bytes, address: int) -> list[bytes]:
-        """The PDUs of a received packet's good frames that are addressed to ``address``."""
-        frames, repaired = split_packet(
-            packet, self.profile.framing, repair=self.profile.repair_single_bit
+        self.cycle = OperatorCycle(
+            self.link,
+            self.scheduler,
+            self.sessions,
+            {rov.name: rov.address for rov in scenario.rovs},
+            lambda frame: self.channel.send(self.operator_name, frame),
+            self.recorder.collect,
         )
-        self.repaired += repaired
-        return [f.payload for f in frames if f.dst in (None, address, BROADCAST_ADDRESS)]
+        self.cycle.start()
 
     def log(self, event: dict[str, Any]) -> None:
         if self.options.trace is not None:
             self.options.trace({"t": self.scheduler.now, **event})
-
-    # --- the operator --------------------------------------------------------------
 
     def _where(self, name: str) -> Position:
         return (
@@ -250,29 +224,14 @@ class World:
             else self.rovs[name].vehicle.position
         )
 
-    def _cycle(self) -> None:
-        name = self._poll_order[self._turn % len(self._poll_order)]
-        self._turn += 1
-        now = self.scheduler.now
-        session = self.sessions[name]
-        pdu = session.next_pdu(now)
-        if pdu is not None:
-            address = self.scenario.node(name).address
-            self.channel.send(self.operator_name, self.frame(pdu, 0, address))
-        self._collect(name)
-        self.scheduler.after(self.cycle_s, self._cycle)
-
     def _deliver(self, receiver: str, sender: str, packet: bytes) -> None:
-        if receiver != self.operator_name:
-            rov = self.rovs[receiver]
-            rov.receive(self.payloads(packet, rov.node.address))
+        if receiver == self.operator_name:
+            self.cycle.receive(packet, sender)
             return
-        for payload in self.payloads(packet, 0):
-            self.sessions[sender].receive(payload, self.scheduler.now)
-        self._collect(sender)
-
-    def _collect(self, name: str) -> None:
-        self.recorder.collect(name, self.sessions[name].pop_events())
+        rov = self.rovs[receiver]
+        frames, repaired = self.link.split(packet, rov.node.address)
+        self.repaired += repaired
+        rov.receive([f.payload for f in frames])
 
     # --- running and reporting -------------------------------------------------------
 
@@ -289,9 +248,9 @@ class World:
             **run_header(
                 self.scenario.swarm, self.profile.name, self.options.seed, duration, wall_seconds
             ),
-            "cycle_ms": round(self.cycle_s * 1000, 2),
-            "trunk_bytes": self.trunk_len,
-            "frames_repaired": self.repaired,
+            "cycle_ms": round(self.link.cycle_s * 1000, 2),
+            "trunk_bytes": self.link.trunk_len,
+            "frames_repaired": self.repaired + self.cycle.repaired,
             "links": links,
             **self.recorder.sections(duration),
         }
@@ -308,9 +267,3 @@ def simulate(scenario: Scenario, options: SimOptions) -> dict[str, Any]:
     from umci.simnet.swarm import SwarmWorld
 
     return SwarmWorld(scenario, options).run()
-
-
-def is_one_link(scenario: Scenario) -> bool:
-    """Whether every ROV is on the operator's one link (the MERBOTS experiment)."""
-    links = scenario.links_of(scenario.operator.name)
-    return len(links) == 1 and all(scenario.hops(r.name) == 1 for r in scenario.rovs)

@@ -1,0 +1,145 @@
+"""One link, every ROV on it (the MERBOTS experiment): the operator's fixed cycle.
+
+On a single link there is nothing to route and nobody to relay for, so the
+operator does not poll and wait as the multi-hop TDMA does (:mod:`umci.stack.mac`):
+every cycle (:meth:`~umci.stack.profile.Profile.cycle_s`, sized from the modem so
+the reply fits) it sends the next ROV in turn its next PDU, and each ROV answers
+when its session says (pipelined in the default profile). Both ends take their
+session parameters from the profile and the modem model here, so the virtual-time
+world (:mod:`umci.simnet.world`) and the real-time agents run the same cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from umci.config import ModemModel, Scenario
+from umci.stack.clock import Clock
+from umci.stack.frame import BROADCAST_ADDRESS, OPERATOR_ADDRESS, Frame, Framing, encode_frame
+from umci.stack.frame import split_packet as split
+from umci.stack.operator_session import OperatorEvent, OperatorParams, OperatorSession
+from umci.stack.profile import Profile
+from umci.stack.rov_session import RovParams
+
+Events = Callable[[str, list[OperatorEvent]], None]
+"""``events(rov, events)``: what the operator's session with ``rov`` reported."""
+Transmit = Callable[[bytes], None]
+"""``transmit(packet)``: one transmission on the link (one or more frames)."""
+
+
+def is_one_link(scenario: Scenario) -> bool:
+    """Whether every ROV is on the operator's one link (the MERBOTS experiment)."""
+    links = scenario.links_of(scenario.operator.name)
+    return len(links) == 1 and all(scenario.hops(r.name) == 1 for r in scenario.rovs)
+
+
+@dataclass(frozen=True)
+class OneLink:
+    """A profile on a modem: the frames, the cycle and both ends' session parameters."""
+
+    profile: Profile
+    model: ModemModel
+
+    @property
+    def trunk_len(self) -> int:
+        return self.profile.trunk(self.model)
+
+    @property
+    def cycle_s(self) -> float:
+        return self.profile.cycle_s(self.model)
+
+    def airtime(self, size: int) -> float:
+        """Seconds ``size`` bytes (and the modem's terminator) take on the air."""
+        return (size + self.model.terminator_bytes) * 8 / self.model.bit_rate_bps
+
+    def operator_params(self) -> OperatorParams:
+        burst_reply_s, burst_gap_s = self.profile.burst_wait_s(self.model, self.trunk_len)
+        return OperatorParams(
+            trunk_len=self.trunk_len,
+            burst_reply_s=burst_reply_s,
+            burst_gap_s=burst_gap_s,
+            burst_group=self.profile.burst_group(self.model, self.trunk_len),
+            compact_sticks=self.profile.compact_sticks,
+        )
+
+    def rov_params(self) -> RovParams:
+        return RovParams(
+            trunk_len=self.trunk_len,
+            report_recovery=self.profile.report_recovery,
+            hold_interval_s=self.airtime(self.profile.rov_frame_max(self.trunk_len))
+            + self.model.intrinsic_delay_ms / 1000,
+            pipelined=self.profile.pipelined,
+            burst_group=self.profile.burst_group(self.model, self.trunk_len),
+            burst_interval_s=self.profile.burst_interval_s(self.model, self.trunk_len),
+        )
+
+    def frame(self, pdu: bytes, src: int, dst: int) -> bytes:
+        """A PDU framed for the link (the paper's framings carry no addresses)."""
+        if self.profile.framing is Framing.UMCI:
+            return encode_frame(Frame(pdu, src, dst), Framing.UMCI)
+        return encode_frame(Frame(pdu), self.profile.framing)
+
+    def packet(self, pdus: list[bytes], src: int, dst: int) -> list[bytes]:
+        """The frames of one transmission from ``src`` to ``dst``."""
+        return [self.frame(pdu, src, dst) for pdu in pdus]
+
+    def split(self, packet: bytes, address: int) -> tuple[list[Frame], int]:
+        """The good frames of a received packet addressed to ``address``, and how many
+        of them single-bit repair saved."""
+        frames, repaired = split(
+            packet, self.profile.framing, repair=self.profile.repair_single_bit
+        )
+        mine = [f for f in frames if f.dst in (None, address, BROADCAST_ADDRESS)]
+        return mine, repaired
+
+
+class OperatorCycle:
+    """The operator's side: one session per ROV, polled in turn every cycle."""
+
+    def __init__(
+        self,
+        link: OneLink,
+        clock: Clock,
+        sessions: dict[str, OperatorSession],
+        addresses: dict[str, int],
+        transmit: Transmit,
+        events: Events,
+    ):
+        self.link = link
+        self.clock = clock
+        self.sessions = sessions
+        self.addresses = addresses
+        self.transmit = transmit
+        self.events = events
+        self.repaired = 0
+        self._order = list(sessions)
+        self._by_address = {address: name for name, address in addresses.items()}
+        self._turn = 0
+
+    def start(self) -> None:
+        """The first poll one cycle from now, as every next one."""
+        self.clock.after(self.link.cycle_s, self._cycle)
+
+    def _cycle(self) -> None:
+        name = self._order[self._turn % len(self._order)]
+        self._turn += 1
+        session = self.sessions[name]
+        pdu = session.next_pdu(self.clock.now)
+        if pdu is not None:
+            self.transmit(self.link.frame(pdu, OPERATOR_ADDRESS, self.addresses[name]))
+        self.events(name, session.pop_events())
+        self.clock.after(self.link.cycle_s, self._cycle)
+
+    def receive(self, packet: bytes, sender: str | None = None) -> None:
+        """A packet the operator's modem heard. Its frames name their sender; the paper
+        framings do not, and then the one ROV (or ``sender``, when the channel knows) is."""
+        frames, repaired = self.link.split(packet, OPERATOR_ADDRESS)
+        self.repaired += repaired
+        for frame in frames:
+            name = self._by_address.get(frame.src) if frame.src is not None else None
+            name = name or sender or (self._order[0] if len(self._order) == 1 else None)
+            if name is None:
+                continue
+            self.sessions[name].receive(frame.payload, self.clock.now)
+            self.events(name, self.sessions[name].pop_events())

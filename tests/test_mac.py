@@ -29,13 +29,14 @@ def test_flows_are_bounded_dropping_the_oldest_and_served_in_turn() -> None:
 
 
 def test_exchange_bound_adds_both_airtimes_worst_latencies_and_propagation() -> None:
-    instant = S100.model_copy(update={"feed_bps": None})
-    slot = exchange_s(instant, 13, 101, 5.0)
+    slot = exchange_s(S100, 13, 101, 5.0)
     air = (13 + 2 + 101 + 2) * 8 / 1900
     latency = 2 * (85.28 + 4 * 13.2) / 1000
     assert slot == pytest.approx(air + latency + 2 * 5 * 3.336e-9 + 0.002)
-    # The S100's driver feeds each packet at the air rate before the modem sends it.
-    assert exchange_s(S100, 13, 101, 5.0) == pytest.approx(slot + air)
+    # A driver that feeds each packet at the air rate before the modem sends it (the
+    # original S100 driver) costs one more airtime.
+    paced = S100.model_copy(update={"feed_bps": 1900})
+    assert exchange_s(paced, 13, 101, 5.0) == pytest.approx(slot + air)
 
 
 def test_master_polls_in_turn_waits_for_the_reply_and_gives_up_at_the_deadline() -> None:

@@ -271,6 +271,28 @@ def test_link_loss_starts_backtracking_and_the_operator_sees_the_recovery() -> N
     assert pair.rov.recovery.losses == pair.rov.recovery.recovered == 1
 
 
+def _restart_after_an_order(resume: bool) -> int:
+    """Executions of one GoTo whose acceptance is lost, the ROV restarting meanwhile."""
+    pair = Pair()
+    pair.run(2)
+    pair.op.submit(GoTo(1.0, 0.0, 0.0, 0), pair.now)
+    pair.cycle(up=True)  # executed, but the reply with the new EOID is lost
+    executed = sum(isinstance(e, Execute) for e in pair.rov_events)
+    stored = pair.rov.status.eoid  # what the ROV agent wrote before executing
+    pair.rov = RovSession(RovParams(trunk_len=40), pair.now)  # kill -9 and restart
+    if resume:
+        pair.rov.resume(stored)
+    pair.rov_events = []
+    pair.run(5)
+    return executed + sum(isinstance(e, Execute) for e in pair.rov_events)
+
+
+def test_a_restarted_rov_that_resumes_its_sequence_executes_no_order_twice() -> None:
+    assert _restart_after_an_order(resume=True) == 1
+    # Starting again from EOID 0 would carry the resent order out again.
+    assert _restart_after_an_order(resume=False) == 2
+
+
 @pytest.mark.parametrize("tolerance", [0.5, 0.1])
 def test_breadcrumbs_are_popped_when_reached(tolerance: float) -> None:
     rec = Recovery(RecoveryParams(tolerance_m=tolerance), now=0.0)
@@ -284,6 +306,21 @@ def test_breadcrumbs_are_popped_when_reached(tolerance: float) -> None:
     assert rec.heard_operator(15.0)
     assert rec.time_lost_s == pytest.approx(2.5)  # lost at 12.5, heard at 15
     assert rec.update(16.0, Position(4.0, 0.0, 0.0)) is None
+
+
+def test_the_last_breadcrumb_stays_the_goal_until_the_operator_is_heard() -> None:
+    """Stopping within the tolerance of the last crumb may be just outside the range."""
+    rec = Recovery(RecoveryParams(tolerance_m=0.5), now=0.0)
+    rec.update(0.0, Position(0.0, 0.0, 0.0))
+    rec.heard_operator(1.0)
+    rec.update(2.0, Position(1.0, 0.0, 0.0))
+    assert rec.check(6.0)
+    assert rec.update(7.0, Position(1.2, 0.0, 0.0)) == Position(0.0, 0.0, 0.0)
+    for t in (8.0, 20.0):  # within the tolerance, still lost: keep heading for it
+        assert rec.update(t, Position(0.4, 0.3, 0.0)) == Position(0.0, 0.0, 0.0)
+    assert rec.crumbs == 1
+    assert rec.heard_operator(21.0)
+    assert rec.update(22.0, Position(0.0, 0.0, 0.0)) is None
 
 
 def test_no_breadcrumb_where_the_operator_was_not_heard_since_the_last() -> None:

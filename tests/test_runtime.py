@@ -216,7 +216,10 @@ def query(session: zenoh.Session, key: str, payload: dict[str, Any]) -> dict[str
 
 
 def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processes) -> None:
+    """Client -> operator -> link -> ROV agent -> MAVLink -> umci vehicle-sim, and back."""
     start_water(procs)
+    procs.start("vehicle", "vehicle-sim", "--config", str(MERBOTS), "--name", "bluerov",
+                "--connect", procs.endpoint)  # fmt: skip
     for node in ("operator", "bluerov"):
         procs.start(
             f"node-{node}", "node", "--config", str(MERBOTS), "--name", node,
@@ -229,7 +232,9 @@ def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processe
         assert wait_for(lambda: len(watch.got[status_key]) >= 3, timeout=60)
         status = watch.last_state(status_key)
         assert status is not None
-        assert status["mode"] == "stabilize"
+        # The simulated BlueROV starts disarmed in MANUAL, as ArduSub does.
+        assert status["mode"] == "manual"
+        assert status["armed"] is False
         assert wait_for(lambda: len(watch.got[image_key]) >= 1, timeout=30)
         image = watch.last_state(image_key)
         assert image is not None
@@ -240,6 +245,15 @@ def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processe
         assert "less than or equal" in bad["error"]
         unknown = query(watch.session, keys.rov_cmd("merbots", 7, keys.Command.GOTO), {})
         assert "no ROV with address 7" in unknown["error"]
+        for command, payload in ((keys.Command.MODE, {"mode": "depth_hold"}),
+                                 (keys.Command.ARM, {"arm": True})):  # fmt: skip
+            assert query(watch.session, keys.rov_cmd("merbots", 1, command), payload)["ok"]
+
+        def armed() -> bool:
+            last = watch.last_state(status_key) or {}
+            return bool(last.get("armed")) and last.get("mode") == "depth_hold"
+
+        assert wait_for(armed, timeout=30)  # the heartbeat says so, and the status carries it
         ok = query(watch.session, cmd, {"x_m": 3.0, "y_m": 0.0, "z_m": 1.0, "heading_deg": 0})
         assert ok["ok"] is True
         ticket = ok["ticket"]
@@ -391,7 +405,7 @@ def test_the_main_job_runs_the_embedded_five_rov_swarm(tmp_path: Path) -> None:
     """The README's main command, on a free port: every ROV's status and images arrive."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     result = subprocess.run(
-        [*UMCI, "swarm", "--duration", "80", "--json", "--listen", endpoint,
+        [*UMCI, "swarm", "--duration", "100", "--json", "--listen", endpoint,
          "--logs", str(tmp_path)],
         capture_output=True, text=True, cwd=ROOT, timeout=180,
     )  # fmt: skip

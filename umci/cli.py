@@ -17,12 +17,13 @@ from umci.commands import debt as debt_cmd
 from umci.commands import frame as frame_cmd
 from umci.commands import runtime as runtime_cmd
 from umci.commands import sim as sim_cmd
+from umci.commands import vehicle as vehicle_cmd
 from umci.errors import UmciError
 
 #: Exit status of a run stopped by a user error.
 EXIT_USAGE = 2
 
-_COMMANDS = (frame_cmd, config_cmd, debt_cmd, sim_cmd, runtime_cmd)
+_COMMANDS = (frame_cmd, config_cmd, debt_cmd, sim_cmd, runtime_cmd, vehicle_cmd)
 
 
 def build_parser() -> argparse.ArgumentParser:

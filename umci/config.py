@@ -136,8 +136,10 @@ class ModemModel(_Model):
     #: Water turbidity (NTU): shortens an optical link's range (see effective_max_range_m).
     turbidity_ntu: NonNegativeFloat = 0.0
     #: The rate its driver feeds it a packet over the serial line, when the modem sends
-    #: only once the packet's terminator has arrived (the S100 driver paces at the air
-    #: rate; None: the packet is handed over at once). A TDMA slot must allow for it.
+    #: only once the packet's terminator has arrived and that feeding takes a while
+    #: (a slow serial line, or a driver that paces every byte at the air rate, as the
+    #: original S100 driver did; None: the packet is handed over at once, as
+    #: ``umci link s100`` does when it fits the TX FIFO). A TDMA slot allows for it.
     feed_bps: PositiveFloat | None = None
 
     @property
@@ -237,7 +239,6 @@ MODEM_CATALOGUE: Mapping[str, ModemModel] = MappingProxyType(
             mtu_bytes=MAX_MTU_BYTES,
             own_mac=False,
             terminator_bytes=2,
-            feed_bps=1900,
         ),
         # EvoLogics S2CR acoustic modem, burst data mode; it runs its own medium access.
         "s2cr-burst": ModemModel(
@@ -321,6 +322,9 @@ class Vehicle(_Model):
     mavlink: str
     #: Whether ``umci swarm`` starts a simulated vehicle behind ``mavlink``.
     simulated: bool = True
+    #: Fly GoTo orders in ArduSub's GUIDED mode; false: with UMCI's position controller
+    #: over MANUAL_CONTROL (for a vehicle without a position estimate ArduSub trusts).
+    guided: bool = True
 
     @field_validator("mavlink")
     @classmethod

@@ -8,8 +8,8 @@ sent over the link.
 =============== =============================================== ==========================
 command         payload                                         does
 =============== =============================================== ==========================
-velocity        ``x, y, z, r`` in -1..1 (surge, sway, heave,    teleoperation sticks
-                yaw rate)
+velocity        ``x, y, z, r`` in -1..1 (surge, sway, heave     teleoperation sticks
+                with z > 0 climbing, yaw rate)
 goto            ``x_m, y_m, z_m`` (NED), ``heading_deg`` 0..360 a GoTo order
 keep_heading    ``heading_deg`` 0..360, or ``off: true``        hold (or stop holding) it
 hold_channel    ``seconds`` 0..255                              the ROV streams images

@@ -1,24 +1,35 @@
 """The ROV agent: its RCP session, vehicle and camera on the wall clock.
 
-Until the vehicle issue brings MAVLink, the vehicle and the camera are the
-simulator's (:class:`~umci.simnet.rov.SimRov`, the same object the virtual-time
-worlds use), driven by the real clock; the true pose goes out on ``<node>/nav/pose``
-twice a second for the channel service. Relays are ROVs too: their node stack
-forwards the others' frames, the agent only sees its own. On a one-link scenario
-the ROV answers on the link itself, with the session parameters of the operator's
-fixed cycle (:class:`~umci.stack.cycle.OneLink`), as in virtual time.
+The session, its events and the image pipeline are the virtual-time worlds'
+(:class:`~umci.simnet.rov.SimRov`), driven by the real clock. What flies is the
+scenario's vehicle over MAVLink (:class:`~umci.agents.autopilot.Autopilot`: ArduSub,
+or ``umci vehicle-sim``, which publishes its own true pose for the channel
+service), or, with ``builtin_vehicle``, the simulator's model, whose pose the agent
+publishes on ``<node>/nav/pose`` twice a second; the agent also publishes the
+autopilot's estimate when the vehicle is a real one, so that a real BlueROV can
+fly on a simulated channel. The camera is the scenario's (simulated or OpenCV).
+Relays are ROVs too: their node stack forwards the others' frames, the agent only
+sees its own. On a one-link scenario the ROV answers on the link itself, with the
+session parameters of the operator's fixed cycle
+(:class:`~umci.stack.cycle.OneLink`), as in virtual time.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
+
 import zenoh
 
 from umci import keys
+from umci.agents.autopilot import Autopilot, AutopilotParams
 from umci.agents.node import NodeLinks
+from umci.agents.sequence import SequenceFile
+from umci.camera import open_camera
 from umci.codecs import debt
 from umci.config import Node
 from umci.runtime import messages
-from umci.simnet.rov import SimRov
+from umci.simnet.rov import SEABED_BELOW_START_M, SimRov
 from umci.stack.frame import OPERATOR_ADDRESS, Frame
 from umci.stack.plan import Plan
 from umci.stack.profile import Profile
@@ -30,7 +41,7 @@ POSE_INTERVAL_S = 0.5
 
 
 class RovAgent:
-    """A ROV's session, simulated vehicle and camera on its node stack."""
+    """A ROV's session, vehicle and camera on its links."""
 
     def __init__(
         self,
@@ -41,13 +52,32 @@ class RovAgent:
         links: NodeLinks,
         *,
         seed: int = 1,
+        builtin_vehicle: bool = False,
+        state_dir: Path | None = None,
     ):
+        """``state_dir``: where the order sequence is kept across restarts (None: not kept)."""
         debt.warm_up()
+        vehicle = None if builtin_vehicle else node.vehicle
+        self.autopilot = (
+            None
+            if vehicle is None
+            else Autopilot(vehicle.mavlink, AutopilotParams(use_guided=vehicle.guided))
+        )
+        self.camera = open_camera(
+            node.camera, seed=seed, seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M
+        )
+        #: Whether this agent tells the channel service where the ROV is.
+        self.publishes_pose = vehicle is None or not vehicle.simulated
+        self.sequence = (
+            None if state_dir is None else SequenceFile(state_dir, plan.scenario.swarm, node.name)
+        )
         self.clock = links.clock
         self.links = links
         self.address = node.address
+        send: Callable[[list[bytes]], None]
         if links.one_link is not None:
             one_link, link = links.one_link, links.names[0]
+            params = one_link.rov_params()
 
             def send(pdus: list[bytes]) -> None:
                 if pdus:
@@ -58,31 +88,44 @@ class RovAgent:
                 if frames:
                     self.rov.receive([f.payload for f in frames])
 
-            self.rov = SimRov(
-                self.clock, node, one_link.rov_params(), seed=seed, send=send, log=lambda _: None
-            )
             links.receive = receive
         else:
             stack = links.stack
             assert stack is not None
-
-            def send(pdus: list[bytes]) -> None:
-                for pdu in pdus:
-                    stack.send(Frame(pdu, self.address, OPERATOR_ADDRESS))
-
             params = RovParams(
                 trunk_len=plan.trunk[node.name],
                 report_recovery=profile.report_recovery,
                 recovery=RecoveryParams(timeout_s=plan.heartbeat_timeout_s(node.name)),
             )
-            self.rov = SimRov(self.clock, node, params, seed=seed, send=send, log=lambda _: None)
+
+            def send(pdus: list[bytes]) -> None:
+                for pdu in pdus:
+                    stack.send(Frame(pdu, self.address, OPERATOR_ADDRESS))
+
             stack.deliver = lambda frame: self.rov.receive([frame.payload])
+        self.rov = SimRov(
+            self.clock,
+            node,
+            params,
+            seed=seed,
+            send=send,
+            log=lambda _: None,
+            camera=self.camera,
+            pilot=self.autopilot,
+            sequence=None if self.sequence is None else self.sequence.save,
+        )
+        stored = None if self.sequence is None else self.sequence.load()
+        if stored is not None:
+            self.rov.resume(stored)
         self._pose = session.declare_publisher(
             keys.nav_pose(plan.scenario.swarm, node.name), encoding=zenoh.Encoding(messages.MSGPACK)
         )
 
     def start(self) -> None:
-        self._publish_pose()
+        if self.autopilot is not None:
+            self.autopilot.start()
+        if self.publishes_pose:
+            self._publish_pose()
 
     def _publish_pose(self) -> None:
         vehicle = self.rov.vehicle
@@ -90,4 +133,7 @@ class RovAgent:
         self.clock.after(POSE_INTERVAL_S, self._publish_pose)
 
     def close(self) -> None:
+        if self.autopilot is not None:
+            self.autopilot.close()
+        self.camera.close()
         self._pose.undeclare()

@@ -438,4 +438,3 @@ def warm_up() -> None:
     """
     texture = np.add.outer(np.arange(32), 3 * np.arange(32)).astype(np.uint8)
     decode(encode(texture, 64))
-

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import os
 import signal
 import sys
 import threading
@@ -256,13 +257,27 @@ def register_node(subparsers: Any) -> None:
             "Run one node of the scenario: its protocol stack (routes, the TDMA of the "
             "links it masters, queues) on the wall clock, its links being the GPLI keys "
             "of its link plugins. The operator serves umci/<swarm>/rov/<addr>/status and "
-            "/image and answers /cmd/<command> queries; a ROV runs its session with the "
-            "simulated vehicle and camera and publishes its pose."
+            "/image and answers /cmd/<command> queries; a ROV runs its session, flies its "
+            "vehicle over MAVLink (the scenario's vehicle.mavlink: ArduSub, or umci "
+            "vehicle-sim) and captures its camera's images."
         ),
     )
     _scenario_argument(node)
     node.add_argument("--name", required=True, help="the node to run (a scenario node name)")
     node.add_argument("--seed", type=int, default=1, help="random seed of the camera (1)")
+    node.add_argument(
+        "--builtin-vehicle",
+        action="store_true",
+        help="a ROV flies the simulator's built-in vehicle model instead of the scenario's "
+        "MAVLink vehicle (no ArduSub or umci vehicle-sim needed)",
+    )
+    node.add_argument(
+        "--state-dir",
+        type=Path,
+        default=None,
+        help="where a ROV keeps its order sequence, so that a restarted node does not carry "
+        "out an order twice (default: $XDG_STATE_HOME/umci or ~/.local/state/umci)",
+    )
     _session_arguments(node)
     node.set_defaults(func=run_node)
 
@@ -289,7 +304,10 @@ def run_node(args: argparse.Namespace) -> int:
         else:
             from umci.agents.rov import RovAgent
 
-            agent = RovAgent(plan, DEFAULT, spec, session, links, seed=args.seed)
+            agent = RovAgent(
+                plan, DEFAULT, spec, session, links, seed=args.seed,
+                builtin_vehicle=args.builtin_vehicle, state_dir=args.state_dir or _state_dir(),
+            )  # fmt: skip
         agent.start()
         links.start()
         if links.stack is None:
@@ -306,6 +324,12 @@ def run_node(args: argparse.Namespace) -> int:
 
     _run_on_loop(session, serve)
     return 0
+
+
+def _state_dir() -> Path:
+    """Where nodes keep what must outlive a restart, by the XDG convention."""
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "umci"
 
 
 def register_swarm(subparsers: Any) -> None:
@@ -522,9 +546,10 @@ def run_link_s100(args: argparse.Namespace) -> int:
     from umci.links.s100 import S100Link
 
     def make(session: Any, scenario: config.Scenario, link: config.Link) -> S100Link:
-        air = scenario.modem_of(link.name).bit_rate_bps
+        model = scenario.modem_of(link.name)
         return S100Link(session, scenario.swarm, args.node, link.name, args.port,
-                        baud=args.baud, air_bps=air, rtscts=args.rtscts)  # fmt: skip
+                        baud=args.baud, air_bps=model.bit_rate_bps,
+                        fifo_bytes=model.tx_fifo_bytes, rtscts=args.rtscts)  # fmt: skip
 
     _run_device(args, "umci link s100", make, f" through {args.port}")
     return 0

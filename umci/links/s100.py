@@ -1,12 +1,14 @@
 """``umci link s100``: a WFS Seatooth S100 RF modem on a serial port, as a node's GPLI.
 
 The S100, as the original system drove it, is a transparent serial pipe (reference,
-middleware anchors §8.2): bytes written go on the air, a packet ends with CR LF,
-writes are chunked (40 bytes) and paced at the air rate so the modem's buffer is
-not overrun, and the modem writes notification lines (``+++…`` CR LF) into the data
-it hands back. So the plugin writes each frame of the node's ``tx`` with the
-terminator, paced; reads the port through a notification filter and the stream
-deframer; and publishes each frame found on ``rx``. The port's life (reopening it
+middleware anchors §8.2): bytes written go on the air, a packet ends with CR LF, and
+the modem writes notification lines (``+++…`` CR LF) into the data it hands back.
+The original driver paced every write at the air rate (40-byte chunks) so that the
+modem's buffer would not overrun; since the modem sends at the CR LF, that delayed
+every packet by its own airtime. This plugin keeps account of the modem's TX FIFO
+instead: a packet that fits the room left goes in one write, and only what does not
+fit is chunked and paced. It reads the port through a notification filter and the
+stream deframer, and publishes each frame found on ``rx``. The port's life (reopening it
 when it fails, dropping frames meanwhile) is :class:`~umci.links.serial_plugin.SerialPlugin`'s.
 """
 
@@ -48,10 +50,13 @@ class S100Link(SerialPlugin):
         *,
         baud: int = 9600,
         air_bps: float = 1900.0,
+        fifo_bytes: int = 500,
         rtscts: bool = False,
     ):
         super().__init__(session, swarm, node, link, port, baud)
-        self.air_bps, self.rtscts = air_bps, rtscts
+        self.air_bps, self.fifo_bytes, self.rtscts = air_bps, fifo_bytes, rtscts
+        #: When the modem will have sent everything written so far (monotonic seconds).
+        self._airing_until = 0.0
         self.last_notification = ""
 
     def open(self) -> serial.Serial:
@@ -89,12 +94,18 @@ class S100Link(SerialPlugin):
             self._count("rx_frames", len(frames))
 
     def _write_pending(self, port: serial.Serial) -> None:
-        """Write the node's frames, each with the terminator, in paced chunks."""
+        """Write the node's frames, each with the terminator: at once what the modem's
+        FIFO has room for, the rest in chunks paced at the air rate (with RTS/CTS the
+        modem's flow control paces it all)."""
         while (packet := self._next_packet()) is not None:
             data = packet + TERMINATOR
-            for k in range(0, len(data), CHUNK_BYTES):
+            now = time.monotonic()
+            queued = max(0.0, self._airing_until - now) * self.air_bps / 8
+            room = len(data) if self.rtscts else max(0, int(self.fifo_bytes - queued))
+            port.write(data[:room])
+            for k in range(room, len(data), CHUNK_BYTES):
                 chunk = data[k : k + CHUNK_BYTES]
+                time.sleep(len(chunk) * 8 / self.air_bps)  # the modem sent as much meanwhile
                 port.write(chunk)
-                if not self.rtscts:  # without flow control, do not outrun the air
-                    time.sleep(len(chunk) * 8 / self.air_bps)
+            self._airing_until = max(now, self._airing_until) + len(data) * 8 / self.air_bps
             self._count("tx_frames")

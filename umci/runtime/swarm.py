@@ -2,13 +2,15 @@
 
 It starts a Zenoh router, the channel service, one ``umci link sim`` per node and
 link (or, with ``emulated``, the real serial plugin on an emulated modem: ``s100``
-for RF links, ``s2cr`` for acoustic ones), and one ``umci node`` per node; restarts
-any child that dies (with a growing delay, so a child that cannot start does not
-spin); and watches the client keys
-from its own session: every ROV's statuses and images, every link plugin's state,
-the channel's events. A live table shows them; at the end (``--duration``, Ctrl-C
-or SIGTERM) every child is stopped, none is left behind, and the report is printed
-in the schema of ``umci sim`` (the fields real time can fill).
+for RF links, ``s2cr`` for acoustic ones), one ``umci vehicle-sim`` per ROV whose
+vehicle is simulated (it answers the MAVLink of the ROV's ``vehicle.mavlink`` and
+publishes the true pose the channel service reads), and one ``umci node`` per
+node; restarts any child that dies (with a growing delay, so a child that cannot
+start does not spin); and watches the client keys from its own session: every
+ROV's statuses and images, every link plugin's state. A live table shows them; at
+the end (``--duration``, Ctrl-C or SIGTERM) every child is stopped, none is left
+behind, and the report is printed in the schema of ``umci sim`` (the fields real
+time can fill, the links' figures from the channel service).
 """
 
 from __future__ import annotations
@@ -107,11 +109,22 @@ class Swarm:
                         log_dir / f"link-{link.name}-{node}.log",
                     )
                 )
+        for rov in scenario.rovs:
+            if rov.vehicle is not None and rov.vehicle.simulated:
+                self.children.append(
+                    Child(
+                        f"vehicle {rov.name}",
+                        [*umci, "vehicle-sim", *common, "--name", rov.name],
+                        log_dir / f"vehicle-{rov.name}.log",
+                    )
+                )
+        # A restarted ROV node resumes its order sequence from the state directory.
+        state = ["--state-dir", str(log_dir / "state")]
         for node in scenario.nodes:
             self.children.append(
                 Child(
                     f"node {node.name}",
-                    [*umci, "node", *common, "--name", node.name],
+                    [*umci, "node", *common, "--name", node.name, *state],
                     log_dir / f"node-{node.name}.log",
                 )
             )

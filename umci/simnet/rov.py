@@ -1,9 +1,12 @@
-"""A simulated ROV: its protocol session, vehicle and camera, driven by virtual time.
+"""A ROV: its protocol session, vehicle and camera, on a clock (virtual or real).
 
-The same object serves the one-link world (:mod:`umci.simnet.world`) and the
-multi-hop one (:mod:`umci.simnet.swarm`): they differ only in how the PDUs it
-sends travel (the ``send`` callback) and how received PDUs reach it
-(:meth:`SimRov.receive`).
+The same object serves the one-link world (:mod:`umci.simnet.world`), the
+multi-hop one (:mod:`umci.simnet.swarm`) and the real-time ROV agent
+(:mod:`umci.agents.rov`): they differ in how the PDUs it sends travel (the
+``send`` callback), how received PDUs reach it (:meth:`SimRov.receive`), and what
+flies: the built-in model (:class:`ModelPilot`, stepped here) or, in real time,
+ArduSub or ``umci vehicle-sim`` over MAVLink (:class:`umci.agents.autopilot.Autopilot`).
+Both are a :class:`Pilot`: the session's events become the same calls.
 """
 
 from __future__ import annotations
@@ -11,14 +14,23 @@ from __future__ import annotations
 import collections
 import hashlib
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
-from umci.codecs import debt
+from umci.camera import Camera
+from umci.camera.pipeline import ImagePipeline
+from umci.config import Camera as CameraConfig
 from umci.config import Node
 from umci.simnet.camera import SeabedCamera
 from umci.simnet.vehicle import Vehicle
 from umci.stack.clock import Clock
-from umci.stack.orders import GoTo, ImageSettings, Move, NavMode
+from umci.stack.orders import (
+    DisableKeepOrientation,
+    GoTo,
+    ImageSettings,
+    KeepOrientation,
+    Move,
+    NavMode,
+)
 from umci.stack.recovery import Position
 from umci.stack.rov_session import (
     Backtrack,
@@ -32,11 +44,81 @@ from umci.stack.rov_session import (
 )
 
 VEHICLE_STEP_S = 0.1
-#: The simulated camera's grid (m) and how many encoded views a ROV keeps.
-CAMERA_GRID_M = 0.25
-ENCODED_CACHE = 256
+#: Where the simulated seabed is: this far below the ROV's start depth (a scenario
+#: does not say where the bottom is; this is a BlueROV's usual survey altitude).
+SEABED_BELOW_START_M = 2.5
 #: 10 trunks of 40 bytes: the MERBOTS GUI's packets setting converted to bytes.
 DEFAULT_IMAGE_BYTES = 398
+
+
+class Pilot(Protocol):
+    """What the ROV needs of whatever flies it."""
+
+    @property
+    def position(self) -> Position: ...
+
+    @property
+    def heading_deg(self) -> int: ...
+
+    @property
+    def armed(self) -> bool: ...
+
+    @property
+    def mode(self) -> NavMode: ...
+
+    @property
+    def roll_deg(self) -> float: ...
+
+    @property
+    def pitch_deg(self) -> float: ...
+
+    def teleop(self, move: Move) -> None: ...
+
+    def go_to(self, target: Position | None, heading_deg: float | None = None) -> None: ...
+
+    def arrived(self) -> bool: ...
+
+    def keep_heading(self, heading_deg: float | None) -> None: ...
+
+
+class ModelPilot:
+    """The built-in model flown as the simulator always has: armed, every Move in depth
+    hold (the scripts' modes are not simulated, so no ROV sinks or floats away in an
+    hour), reporting STABILIZE, or GUIDED while it flies to a target. Heading orders are
+    not simulated either: the model holds whatever heading it has."""
+
+    armed = True
+    #: The four-axis model does not roll or pitch.
+    roll_deg = 0.0
+    pitch_deg = 0.0
+
+    def __init__(self, model: Vehicle):
+        self.model = model
+
+    @property
+    def position(self) -> Position:
+        return self.model.position
+
+    @property
+    def heading_deg(self) -> int:
+        return self.model.heading_deg
+
+    @property
+    def mode(self) -> NavMode:
+        return NavMode.GUIDED if self.model.target is not None else NavMode.STABILIZE
+
+    def teleop(self, move: Move) -> None:
+        self.model.sticks = move
+
+    def go_to(self, target: Position | None, heading_deg: float | None = None) -> None:
+        self.model.go_to(target, heading_deg)
+
+    def arrived(self) -> bool:
+        return self.model.arrived()
+
+    def keep_heading(self, heading_deg: float | None) -> None:
+        """Nothing to do: the model keeps its heading under neutral sticks anyway."""
+
 
 Send = Callable[[list[bytes]], None]
 """``send(pdus)``: hand PDUs to the link, together in one transmission."""
@@ -60,31 +142,66 @@ class SimRov:
         seed: int,
         send: Send,
         log: Log,
+        camera: Camera | None = None,
+        pilot: Pilot | None = None,
+        sequence: Callable[[int], None] | None = None,
     ):
+        """``camera``: the simulated one of ``node.camera``'s size unless given one (the
+        ROV agent brings a real camera when the scenario names one). ``pilot``: the
+        built-in model, stepped here, unless given one that flies by itself.
+        ``sequence(eoid)``: told the OID the session expects next whenever an order
+        changes it, before the reply goes out and the order is carried out (the ROV
+        agent stores it, so that a restarted process resumes the sequence)."""
         self.scheduler = scheduler
         self.node = node
         self.name = node.name
         self.send = send
         self.log = log
         self.session = RovSession(params, scheduler.now)
-        self.vehicle = Vehicle(node_position(node), node.pose.yaw_deg)
-        self.camera = SeabedCamera(seed=seed * 100 + node.address)
-        self.settings = ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
-        self.goto_running = False
+        self.sequence = sequence
+        self._eoid = self.session.status.eoid
+        #: The built-in model when it flies this ROV (None: an autopilot does).
+        self.model: Vehicle | None = None
+        self.vehicle: Pilot
+        if pilot is None:
+            self.model = Vehicle(node_position(node), node.pose.yaw_deg)
+            self.vehicle = ModelPilot(self.model)
+        else:
+            self.vehicle = pilot
+        view = node.camera or CameraConfig()
+        # One seabed per world seed: the ROVs of a world look at the same bottom.
+        self.camera: Camera = camera or SeabedCamera(
+            seed, view.width, view.height, seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M
+        )
+        self.images = ImagePipeline(
+            self.camera, self.session, ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES), fps=view.fps
+        )
+        #: Where the running GoTo goes (None: none running).
+        self.goto: GoTo | None = None
         self.backtracking = False
+        #: The operator's latest sticks and mode.
+        self.last_move = Move()
         #: The images (digest, time) the session may still hold, oldest first: it holds
         #: at most two (in flight and queued), so older offers were delivered or
         #: dropped. The camera grid can make two images in a row the same bytes.
         self.offered: collections.deque[tuple[str, float]] = collections.deque(maxlen=2)
-        self._encoded: dict[tuple[object, ...], bytes] = {}
         self._timer = scheduler.at(self.session.next_timer(), self._on_timer)
         scheduler.after(VEHICLE_STEP_S, self._step)
+
+    def resume(self, eoid: int) -> None:
+        """Continue the order sequence of an earlier process of this ROV."""
+        self.session.resume(eoid)
+        self._eoid = self.session.status.eoid
 
     def receive(self, payloads: list[bytes]) -> None:
         """Operator PDUs that reached this ROV; the replies go out through ``send``."""
         now = self.scheduler.now
         for payload in payloads:
-            self.send(self.session.receive(payload, now))
+            replies = self.session.receive(payload, now)
+            if self.sequence is not None and self.session.status.eoid != self._eoid:
+                self._eoid = self.session.status.eoid
+                self.sequence(self._eoid)
+            self.send(replies)
         self._handle_events()
         self._reschedule()
 
@@ -101,19 +218,26 @@ class SimRov:
             max(self.session.next_timer(), self.scheduler.now + 1e-3), self._on_timer
         )
 
+    @property
+    def goto_running(self) -> bool:
+        return self.goto is not None
+
     def _step(self) -> None:
         now = self.scheduler.now
-        self.vehicle.step(VEHICLE_STEP_S)
-        if self.goto_running and self.vehicle.arrived():
-            self.goto_running = False
+        if self.model is not None:
+            self.model.step(VEHICLE_STEP_S)
+        if self.goto is not None and not self.backtracking and self.vehicle.arrived():
+            self.goto = None
             self.vehicle.go_to(None)
             self.session.order_finished()
         self.session.update_vehicle(
             now,
             position=self.vehicle.position,
             heading_deg=self.vehicle.heading_deg,
-            armed=True,
-            mode=NavMode.GUIDED if self.goto_running else NavMode.STABILIZE,
+            roll_deg=round(self.vehicle.roll_deg),
+            pitch_deg=round(self.vehicle.pitch_deg),
+            armed=self.vehicle.armed,
+            mode=self.vehicle.mode,
         )
         self._handle_events()
         if self.session.wants_image:
@@ -122,59 +246,47 @@ class SimRov:
 
     def _handle_events(self) -> None:
         for event in self.session.pop_events():
-            if isinstance(event, Teleop) and not (self.goto_running or self.backtracking):
-                self.vehicle.sticks = event.move
+            if isinstance(event, Teleop):
+                self.last_move = event.move
+                if not (self.goto_running or self.backtracking):
+                    self.vehicle.teleop(event.move)
             elif isinstance(event, Execute):
                 self._execute(event)
             elif isinstance(event, CancelRunning):
-                self.goto_running = False
+                self.goto = None
                 self.vehicle.go_to(None)
             elif isinstance(event, LinkLost):
                 self.backtracking = True
-                self.vehicle.sticks = Move()
+                # Neutral sticks in the mode it was in (a drop to MANUAL would let it float).
+                self.vehicle.teleop(Move(mode=self.last_move.mode))
                 self.log({"event": "link_lost", "rov": self.name})
             elif isinstance(event, Backtrack):
                 self.vehicle.go_to(event.target or self.vehicle.position)
             elif isinstance(event, LinkRestored):
                 self.backtracking = False
-                if not self.goto_running:
-                    self.vehicle.go_to(None)
+                # Back to the running GoTo's target, not the last breadcrumb's.
+                goto = self.goto
+                self.vehicle.go_to(_target(goto), None if goto is None else goto.heading_deg)
                 self.log({"event": "link_restored", "rov": self.name})
 
     def _execute(self, event: Execute) -> None:
         order = event.order
         if isinstance(order, GoTo):
-            self.goto_running = True
-            self.vehicle.go_to(Position(order.x_m, order.y_m, order.z_m))
+            self.goto = order
+            if not self.backtracking:
+                self.vehicle.go_to(_target(order), order.heading_deg)
+        elif isinstance(order, KeepOrientation):
+            self.vehicle.keep_heading(order.heading_deg)
+        elif isinstance(order, DisableKeepOrientation):
+            self.vehicle.keep_heading(None)
         elif isinstance(order, ImageSettings):
-            self.settings = order
+            self.images.apply(order)
 
     def _offer_image(self) -> None:
-        settings = self.settings
-        budget = self.session.image_budget(settings.size_bytes or DEFAULT_IMAGE_BYTES)
-        where = self.vehicle.position
-        # Views are taken on a grid of CAMERA_GRID_M: a vehicle swaying about one spot
-        # sees the same few views again, and encoding them once keeps an hour of
-        # simulation within seconds (DEBT takes ~10 ms an image).
-        key = (
-            round(where.north_m / CAMERA_GRID_M),
-            round(where.east_m / CAMERA_GRID_M),
-            round(where.down_m / CAMERA_GRID_M),
-            settings,
-            budget,
-        )
-        image = self._encoded.get(key)
-        if image is None:
-            x0, y0, x1, y1 = settings.roi
-            roi = [(x0, y0, x1, y1)] if settings.shift and x1 > x0 and y1 > y0 else None
-            grid = Position(*(k * CAMERA_GRID_M for k in key[:3]))
-            view = self.camera.capture(grid)
-            image = debt.encode(view, budget, roi=roi, roi_shift=settings.shift if roi else 0)
-            if len(self._encoded) >= ENCODED_CACHE:
-                self._encoded.pop(next(iter(self._encoded)))
-            self._encoded[key] = image
-        if self.session.offer_image(image):
-            self.offered.append((hashlib.sha1(image).hexdigest(), self.scheduler.now))
+        now, vehicle = self.scheduler.now, self.vehicle
+        image = self.images.offer(now, vehicle.position, vehicle.heading_deg)
+        if image is not None:
+            self.offered.append((hashlib.sha1(image).hexdigest(), now))
 
     def delivered(self, image: bytes) -> float | None:
         """When the image the operator just received was offered (None if unknown)."""
@@ -184,3 +296,7 @@ class SimRov:
                 self.offered.remove(entry)
                 return entry[1]
         return None
+
+
+def _target(goto: GoTo | None) -> Position | None:
+    return None if goto is None else Position(goto.x_m, goto.y_m, goto.z_m)

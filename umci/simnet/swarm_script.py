@@ -108,7 +108,9 @@ class SwarmScript:
         if me is None or them is None:
             return
         bearing = math.atan2(them.y_m - me.y_m, them.x_m - me.x_m) - math.radians(me.heading_deg)
-        limits = self.world.rovs[self.inspector.name].vehicle.params
+        model = self.world.rovs[self.inspector.name].model
+        assert model is not None  # virtual time flies the built-in model
+        limits = model.params
         x = round(127 * DRIVE_OUT_MPS * math.cos(bearing) / limits.max_surge_mps)
         y = round(127 * DRIVE_OUT_MPS * math.sin(bearing) / limits.max_sway_mps)
         sessions[self.inspector.name].set_move(Move(x=x, y=y, mode=NavMode.STABILIZE))

@@ -119,7 +119,10 @@ class Recovery:
         there would lead it back to a place the link does not reach (with a status
         every few seconds, as through a relay, that is most of the timeout). While lost,
         reached breadcrumbs are popped (within ``tolerance_m`` per axis) and the newest
-        one left is the goal; None when the link is up or no crumb is left.
+        one left is the goal. The oldest is never popped: it stays the goal until the
+        operator is heard, since stopping anywhere within the tolerance of the last place
+        the link reached may be just outside the range. None when the link is up or no
+        crumb was ever laid.
         """
         if self.state is LinkState.UP:
             last = self._last_crumb
@@ -130,6 +133,6 @@ class Recovery:
                 self._crumbs.append(position)
                 self._last_crumb = now
             return None
-        while self._crumbs and position.near(self._crumbs[-1], self.params.tolerance_m):
+        while len(self._crumbs) > 1 and position.near(self._crumbs[-1], self.params.tolerance_m):
             self._crumbs.pop()
         return self._crumbs[-1] if self._crumbs else None

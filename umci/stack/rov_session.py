@@ -182,6 +182,13 @@ class RovSession:
         if self.recovery.state is LinkState.LOST:
             self._events.append(Backtrack(target))
 
+    def resume(self, eoid: int) -> None:
+        """Continue an earlier process's order sequence: ``eoid`` is the OID it expected
+        next. A restarted ROV that began again from 0 would execute a second time an
+        order whose acceptance the operator had not seen yet, whenever that order's OID
+        happened to be 0."""
+        self.status = replace(self.status, eoid=eoid & 1)
+
     def order_finished(self) -> None:
         """The running order (a GoTo) is done: the status says ready again."""
         self._running = None

@@ -1,0 +1,142 @@
+"""The TWINBOT swarm in real time, and how it takes two faults.
+
+    python bench/swarm_faults.py [--duration 200] [--modems sim|emulated]
+
+Runs ``umci swarm`` on the embedded TWINBOT (every node, link plugin, simulated
+vehicle and the channel service as processes) and watches every ROV's status from
+a client session. A third of the way in it kills the relay node with SIGKILL; two
+thirds in, the channel service. For each fault it prints how long after the kill
+each ROV's next status reached the operator's client key (the ROVs below the relay
+cannot get one through before it is back). At the end: the swarm's report per ROV
+(status interval, images), the restarts and the children's CPU share.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from umci import config, keys
+
+SWARM = "twinbot"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def pids_with(*words: str) -> list[int]:
+    """Processes whose command line holds every one of ``words``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                line = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if all(word in line for word in words):
+                found.append(int(entry.name))
+    return found
+
+
+class Statuses:
+    """When each ROV's statuses arrived (monotonic seconds)."""
+
+    def __init__(self, endpoint: str, rovs: dict[int, str]):
+        from umci.runtime.zsession import open_session
+
+        self.rovs = rovs
+        self.times: dict[str, list[float]] = {name: [] for name in rovs.values()}
+        self._lock = threading.Lock()
+        self.session = open_session(connect=[endpoint])
+        self._sub = self.session.declare_subscriber(
+            f"{keys.swarm_prefix(SWARM)}/rov/*/status", self._on_status
+        )
+
+    def _on_status(self, sample: Any) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is not None and parsed.addr in self.rovs:
+            with self._lock:
+                self.times[self.rovs[parsed.addr]].append(time.monotonic())
+
+    def first_after(self, t: float) -> dict[str, float | None]:
+        with self._lock:
+            return {
+                name: next((x - t for x in times if x > t), None)
+                for name, times in self.times.items()
+            }
+
+    def close(self) -> None:
+        self.session.close()
+
+
+def kill(name: str, *words: str) -> float:
+    """SIGKILL the one process matching ``words``; when it was killed."""
+    (pid,) = pids_with(*words)
+    os.kill(pid, signal.SIGKILL)
+    print(f"killed {name} (pid {pid})", flush=True)
+    return time.monotonic()
+
+
+def report_fault(name: str, statuses: Statuses, killed: float, below: list[str]) -> None:
+    after = statuses.first_after(killed + 0.5)  # statuses already on their way do not count
+    print(f"\n{name}: next status after the kill, per ROV")
+    print("| ROV | cut off by it | next status after |")
+    print("|---|---|---|")
+    for rov, seconds in after.items():
+        shown = "none" if seconds is None else f"{seconds + 0.5:.1f} s"
+        print(f"| {rov} | {'yes' if rov in below else 'no'} | {shown} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=200.0, help="seconds of the run")
+    parser.add_argument("--modems", choices=("sim", "emulated"), default="sim")
+    args = parser.parse_args()
+    scenario = config.load_default()
+    relay = next(r.name for r in scenario.rovs if r.relay and scenario.hops(r.name) == 1)
+    below = [r.name for r in scenario.rovs if relay in scenario.path_to(r.name)]
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    swarm = subprocess.Popen(
+        [sys.executable, "-m", "umci", "swarm", "--duration", str(args.duration), "--json",
+         "--listen", endpoint, "--modems", args.modems],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    statuses = Statuses(endpoint, {r.address: r.name for r in scenario.rovs})
+    started = time.monotonic()
+    try:
+        time.sleep(args.duration / 3)
+        relay_killed = kill(f"the relay node {relay}", "umci", "node", "--name", relay, endpoint)
+        time.sleep(args.duration / 3)
+        water_killed = kill("the channel service", "umci", "simnet", endpoint)
+        out, _ = swarm.communicate(timeout=args.duration + 120)
+    finally:
+        statuses.close()
+        if swarm.poll() is None:
+            swarm.terminate()
+    report = json.loads(out)
+    print(f"\nTWINBOT, {args.modems} modems, {time.monotonic() - started:.0f} s")
+    report_fault(f"kill -9 of the relay node {relay}", statuses, relay_killed, below)
+    report_fault("kill -9 of the channel service", statuses, water_killed, list(statuses.times))
+    print("\n| ROV | hops | status every (mean) | max | images |")
+    print("|---|---|---|---|---|")
+    for name, rov in report["rovs"].items():
+        print(f"| {name} | {rov['hops']} | {rov['status_interval_s_mean']:.2f} s | "
+              f"{rov['status_interval_s_max']:.2f} s | {rov['images_delivered']} |")  # fmt: skip
+    print(f"\nrestarts: {report['restarts']}; children's CPU: {report['cpu_fraction']:.1%} "
+          "of the machine's cores")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -203,6 +203,10 @@ class SimRov:
                 self.sequence(self._eoid)
             self.send(replies)
         self._handle_events()
+        if self.session.wants_image:
+            # Right after a reply, the longest before the next PDU is due: coding takes
+            # ~20 ms, which in real time would otherwise delay a reply into a collision.
+            self._offer_image()
         self._reschedule()
 
     def _reschedule(self) -> None:

@@ -4,6 +4,7 @@ and ``umci link sim`` as real processes on a loopback Zenoh network."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -268,6 +269,44 @@ def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processe
         watch.close()
 
 
+def test_heartbeat_loss_makes_the_rov_backtrack_through_mavlink(procs: Processes) -> None:
+    """The operator dies while the ROV drives away: the ROV's recovery flies it back to
+    where the operator was last heard, through the autopilot and umci vehicle-sim."""
+    start_water(procs)
+    procs.start("vehicle", "vehicle-sim", "--config", str(MERBOTS), "--name", "bluerov",
+                "--connect", procs.endpoint)  # fmt: skip
+    for node in ("operator", "bluerov"):
+        procs.start(f"node-{node}", "node", "--config", str(MERBOTS), "--name", node,
+                    "--connect", procs.endpoint)  # fmt: skip
+    status_key, pose_key = keys.rov_status("merbots", 1), keys.nav_pose("merbots", "bluerov")
+    watch = Listener(procs.endpoint, status_key, pose_key)
+
+    def north() -> float:
+        pose = watch.last_state(pose_key)
+        return float(pose["north_m"]) if pose else math.nan
+
+    try:
+        assert wait_for(lambda: len(watch.got[status_key]) >= 2, timeout=60)
+        for command, payload in ((keys.Command.MODE, {"mode": "depth_hold"}),
+                                 (keys.Command.ARM, {"arm": True})):  # fmt: skip
+            assert query(watch.session, keys.rov_cmd("merbots", 1, command), payload)["ok"]
+        assert wait_for(lambda: bool((watch.last_state(status_key) or {}).get("armed")), 30)
+        start = north()
+        drive = keys.rov_cmd("merbots", 1, keys.Command.VELOCITY)
+        assert query(watch.session, drive, {"x": 0.5})["ok"]
+        assert wait_for(lambda: north() > start + 1.0, timeout=20)
+        procs.stop("node-operator", signal.SIGKILL)  # no PDU, no heartbeat any more
+        left = north()
+        # It keeps the last sticks until the heartbeat times out, then retraces the
+        # breadcrumbs back to the oldest, laid where it started.
+        assert wait_for(lambda: north() > left + 0.5, timeout=20)
+        farthest = north()
+        assert wait_for(lambda: north() < start + 0.5, timeout=60)
+        assert farthest > start + 1.5
+    finally:
+        watch.close()
+
+
 def _pids_with(*words: str) -> list[int]:
     """Processes whose command line holds every one of ``words``."""
     pids = []
@@ -416,4 +455,6 @@ def test_the_main_job_runs_the_embedded_five_rov_swarm(tmp_path: Path) -> None:
     for name, rov in report["rovs"].items():
         assert rov["status_interval_s_mean"] > 0, name
         assert rov["images_delivered"] >= 1, name
+        # Each ROV flew a umci vehicle-sim, which heard its agent's GCS heartbeats.
+        assert "GCS heartbeat" in (tmp_path / f"vehicle-{name}.log").read_text(), name
     assert report["cpu_fraction"] < 0.5

@@ -248,6 +248,14 @@ def run_link_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+#: What a frame spends between a node and the air in real time, each way, that the
+#: TDMA slots allow for: the Zenoh hops to the plugin (about 1 ms each, 2.2 ms at the
+#: 99th percentile), a serial line and a modem emulator's or the channel service's
+#: handling, with room for a loaded machine's scheduling. Every node of a swarm must
+#: use the same value: it sets the slots and, through them, the timeouts.
+IO_LATENCY_S = 0.025
+
+
 def register_node(subparsers: Any) -> None:
     """Add ``umci node``."""
     node = subparsers.add_parser(
@@ -291,7 +299,7 @@ def run_node(args: argparse.Namespace) -> int:
     _logging()
     scenario = _scenario(args)
     spec = scenario.node(args.name)
-    plan = Plan(scenario, DEFAULT)
+    plan = Plan(scenario, DEFAULT, io_latency_s=IO_LATENCY_S)
     session = _client(args)
 
     async def serve(loop: asyncio.AbstractEventLoop, stop: asyncio.Event) -> None:

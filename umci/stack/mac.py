@@ -42,6 +42,7 @@ def exchange_s(
     distance_m: float,
     *,
     worst: bool = True,
+    io_latency_s: float = 0.0,
 ) -> float:
     """The longest a poll and its reply take, from handing the poll to the modem to the
     reply's last byte: both airtimes, both modems' latency at its worst (intrinsic
@@ -49,7 +50,9 @@ def exchange_s(
 
     ``worst=False`` gives the typical exchange instead: latency without jitter. A
     modem that sends only once its driver has fed it the whole packet
-    (``feed_bps``) adds that feeding time for both frames.
+    (``feed_bps``) adds that feeding time for both frames, and ``io_latency_s`` is
+    what each frame spends between a node and its modem's air (nothing in virtual
+    time; Zenoh, link plugins and serial lines in real time), both ways.
     """
     jitter = model.jitter_bound_ms if worst else 0.0
     latency = 2 * (model.intrinsic_delay_ms + jitter) / 1000
@@ -57,7 +60,7 @@ def exchange_s(
     air = airtime_s(model, poll_bytes) + airtime_s(model, reply_bytes)
     if model.feed_bps is not None:
         air += (poll_bytes + reply_bytes + 2 * model.terminator_bytes) * 8 / model.feed_bps
-    return air + latency + propagation + SLOT_MARGIN_S
+    return air + latency + propagation + 2 * io_latency_s + SLOT_MARGIN_S
 
 
 def bare_frame_bytes() -> int:
@@ -77,6 +80,8 @@ class Master:
     reply_bytes_max: int
     #: Distance bound for propagation (the link's range).
     distance_m: float
+    #: Each frame's time between a node and the air, outside the modem (see exchange_s).
+    io_latency_s: float = 0.0
     polls: int = 0
     replies: int = 0
     timeouts: int = 0
@@ -91,7 +96,9 @@ class Master:
         """How long an exchange with a poll of ``poll_bytes`` may take (at the link's
         range, or at ``distance_m``)."""
         distance = self.distance_m if distance_m is None else distance_m
-        return exchange_s(self.model, poll_bytes, self.reply_bytes_max, distance)
+        return exchange_s(
+            self.model, poll_bytes, self.reply_bytes_max, distance, io_latency_s=self.io_latency_s
+        )
 
     def round_s(self, poll_bytes: int, distance_m: float | None = None) -> float:
         """The longest a slave waits from the end of one of its exchanges to the end of

@@ -45,10 +45,18 @@ class Plan:
     """The multi-hop figures of one scenario under one profile."""
 
     def __init__(
-        self, scenario: Scenario, profile: Profile, models: dict[str, ModemModel] | None = None
+        self,
+        scenario: Scenario,
+        profile: Profile,
+        models: dict[str, ModemModel] | None = None,
+        *,
+        io_latency_s: float = 0.0,
     ):
+        """``io_latency_s``: what a frame spends between a node and its modem's air, each
+        way (0 in virtual time; the real-time runtime's Zenoh path and plugins)."""
         self.scenario = scenario
         self.profile = profile
+        self.io_latency_s = io_latency_s
         self.models = models or {link.name: scenario.modem_of(link.name) for link in scenario.links}
         self.routing = {
             n.name: RoutingTable.from_scenario(scenario, n.name) for n in scenario.nodes
@@ -80,6 +88,7 @@ class Plan:
             slaves=[self.scenario.node(s).address for s in slaves],
             reply_bytes_max=self.profile.rov_frame_max(trunk),
             distance_m=model.effective_max_range_m,
+            io_latency_s=self.io_latency_s,
         )
 
     def hops(self, name: str) -> list[Hop]:
@@ -121,7 +130,14 @@ class Plan:
         reply = self.profile.rov_frame_max(self.trunk[name])
         total = 0.0
         for hop in self.hops(name):
-            typical = exchange_s(self.models[hop.link], poll, reply, hop.distance_m, worst=False)
+            typical = exchange_s(
+                self.models[hop.link],
+                poll,
+                reply,
+                hop.distance_m,
+                worst=False,
+                io_latency_s=self.io_latency_s,
+            )
             total += max(self._share(hop) * typical, IDLE_POLL_S)
         return total
 

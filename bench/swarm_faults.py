@@ -6,9 +6,11 @@ Runs ``umci swarm`` on the embedded TWINBOT (every node, link plugin, simulated
 vehicle and the channel service as processes) and watches every ROV's status from
 a client session. A third of the way in it kills the relay node with SIGKILL; two
 thirds in, the channel service. For each fault it prints how long after the kill
-each ROV's next status reached the operator's client key (the ROVs below the relay
-cannot get one through before it is back). At the end: the swarm's report per ROV
-(status interval, images), the restarts and the children's CPU share.
+each ROV's next status reached the operator's client key, counting only statuses
+that arrive once the killed process is back (its liveliness token again): the ones
+arriving before were already past it, in flight on the acoustic link. At the end:
+the swarm's report per ROV (status interval, images), the restarts and the
+children's CPU share.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ import threading
 import time
 from pathlib import Path
 from typing import Any
+
+import zenoh
 
 from umci import config, keys
 
@@ -63,6 +67,22 @@ class Statuses:
         self._sub = self.session.declare_subscriber(
             f"{keys.swarm_prefix(SWARM)}/rov/*/status", self._on_status
         )
+        #: When each liveliness token (node name, or "simnet") appeared.
+        self.alive: dict[str, list[float]] = {}
+        self._alive = self.session.liveliness().declare_subscriber(
+            f"{keys.swarm_prefix(SWARM)}/*/alive", self._on_alive
+        )
+
+    def _on_alive(self, sample: Any) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is not None and parsed.node and sample.kind == zenoh.SampleKind.PUT:
+            with self._lock:
+                self.alive.setdefault(parsed.node, []).append(time.monotonic())
+
+    def back_after(self, name: str, t: float) -> float | None:
+        """When ``name``'s token reappeared after ``t``."""
+        with self._lock:
+            return next((x for x in self.alive.get(name, []) if x > t), None)
 
     def _on_status(self, sample: Any) -> None:
         parsed = keys.parse(str(sample.key_expr))
@@ -89,13 +109,19 @@ def kill(name: str, *words: str) -> float:
     return time.monotonic()
 
 
-def report_fault(name: str, statuses: Statuses, killed: float, below: list[str]) -> None:
-    after = statuses.first_after(killed + 0.5)  # statuses already on their way do not count
-    print(f"\n{name}: next status after the kill, per ROV")
-    print("| ROV | cut off by it | next status after |")
+def report_fault(
+    name: str, statuses: Statuses, killed: float, process: str, below: list[str]
+) -> None:
+    back = statuses.back_after(process, killed)
+    if back is None:
+        print(f"\n{name}: {process} never came back")
+        return
+    after = statuses.first_after(back)
+    print(f"\n{name}: back {back - killed:.1f} s after the kill; next status, per ROV")
+    print("| ROV | cut off by it | next status after the kill |")
     print("|---|---|---|")
     for rov, seconds in after.items():
-        shown = "none" if seconds is None else f"{seconds + 0.5:.1f} s"
+        shown = "none" if seconds is None else f"{seconds + back - killed:.1f} s"
         print(f"| {rov} | {'yes' if rov in below else 'no'} | {shown} |")
 
 
@@ -127,8 +153,9 @@ def main() -> None:
             swarm.terminate()
     report = json.loads(out)
     print(f"\nTWINBOT, {args.modems} modems, {time.monotonic() - started:.0f} s")
-    report_fault(f"kill -9 of the relay node {relay}", statuses, relay_killed, below)
-    report_fault("kill -9 of the channel service", statuses, water_killed, list(statuses.times))
+    report_fault(f"kill -9 of the relay node {relay}", statuses, relay_killed, relay, below)
+    everyone = list(statuses.times)
+    report_fault("kill -9 of the channel service", statuses, water_killed, "simnet", everyone)
     print("\n| ROV | hops | status every (mean) | max | images |")
     print("|---|---|---|---|---|")
     for name, rov in report["rovs"].items():

@@ -8,7 +8,7 @@ scenario that stack is the node's :class:`~umci.stack.node.NodeStack` (routes, T
 queues); on a one-link scenario (MERBOTS) there is nothing to route and the
 operator's fixed cycle (:mod:`umci.stack.cycle`) is the medium access, as in the
 virtual-time world: the agents then take the link's packets themselves. A
-liveliness token says the node runs.
+liveliness token says the node runs, once it is ready to answer.
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ class NodeLinks:
             )
             for link in links
         ]
-        self._token = session.liveliness().declare_token(keys.alive(self.swarm, name))
+        self._token: zenoh.LivelinessToken | None = None
 
     @property
     def names(self) -> list[str]:
@@ -77,8 +77,13 @@ class NodeLinks:
         return list(self._tx)
 
     def start(self) -> None:
+        """Start the stack, then say the node runs: the operator polls a restarted
+        node's subtree when its token appears, and a poll that came while the agent
+        was still starting (loading DEBT, finding its autopilot) would be lost and
+        waited for until overdue, two status intervals."""
         if self.stack is not None:
             self.stack.start()
+        self._token = self.session.liveliness().declare_token(keys.alive(self.swarm, self.name))
 
     def transmit(self, link: str, packet: bytes) -> None:
         """One transmission on ``link`` (handed to its plugin)."""
@@ -90,6 +95,7 @@ class NodeLinks:
     def close(self) -> None:
         for subscriber in self._subscribers:
             subscriber.undeclare()
-        self._token.undeclare()
+        if self._token is not None:
+            self._token.undeclare()
         for publisher in self._tx.values():
             publisher.undeclare()

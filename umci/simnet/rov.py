@@ -61,6 +61,9 @@ class Pilot(Protocol):
     def heading_deg(self) -> int: ...
 
     @property
+    def position_known(self) -> bool: ...
+
+    @property
     def armed(self) -> bool: ...
 
     @property
@@ -88,6 +91,7 @@ class ModelPilot:
     not simulated either: the model holds whatever heading it has."""
 
     armed = True
+    position_known = True
     #: The four-axis model does not roll or pitch.
     roll_deg = 0.0
     pitch_deg = 0.0
@@ -234,6 +238,11 @@ class SimRov:
             self.goto = None
             self.vehicle.go_to(None)
             self.session.order_finished()
+        if not self.vehicle.position_known:
+            # No position from the autopilot yet: a breadcrumb laid now would mark the
+            # origin as a place the link reached.
+            self.scheduler.after(VEHICLE_STEP_S, self._step)
+            return
         self.session.update_vehicle(
             now,
             position=self.vehicle.position,
@@ -265,7 +274,10 @@ class SimRov:
                 self.vehicle.teleop(Move(mode=self.last_move.mode))
                 self.log({"event": "link_lost", "rov": self.name})
             elif isinstance(event, Backtrack):
-                self.vehicle.go_to(event.target or self.vehicle.position)
+                if event.target is not None:
+                    self.vehicle.go_to(event.target)
+                elif self.vehicle.position_known:  # no crumb: hold where it is
+                    self.vehicle.go_to(self.vehicle.position)
             elif isinstance(event, LinkRestored):
                 self.backtracking = False
                 # Back to the running GoTo's target, not the last breadcrumb's.

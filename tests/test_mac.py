@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import pytest
 
+from umci import config
 from umci.config import MODEM_CATALOGUE
+from umci.simnet.scheduler import Scheduler
 from umci.stack.gll import FlowQueues
 from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
+from umci.stack.node import NodeStack
+from umci.stack.plan import Plan
+from umci.stack.profile import DEFAULT
 
 S100 = MODEM_CATALOGUE["s100"]
 
@@ -60,3 +65,27 @@ def test_an_idle_slave_waits_unless_a_frame_comes_for_it() -> None:
     assert master.next_slave(0.002, has_frame=[]) is None
     assert master.next_idle_time() == pytest.approx(0.001 + IDLE_POLL_S)
     assert master.next_slave(0.002, has_frame=[3]) == 3
+
+
+def test_a_restarted_slave_is_awaited_a_typical_exchange_not_the_worst() -> None:
+    """The operator polls the TWINBOT relay, which dies: when its new process says it
+    runs, the lost poll is given up after a typical exchange, not the acoustic worst."""
+    scenario = config.load_default()
+    clock = Scheduler()
+    sent: list[tuple[float, str]] = []
+    stack = NodeStack(Plan(scenario, DEFAULT), "operator", clock, lambda link, raw: sent.append(
+        (clock.now, link)))  # fmt: skip
+    stack.start()
+    (link,) = stack.links.values()
+    master = link.master
+    relay = scenario.node("relay").address
+    assert master.awaiting == relay
+    worst = master.deadline
+    clock.run(1.0)
+    stack.slave_restarted(relay)
+    clock.run(worst)
+    second = sent[1][0]
+    typical = exchange_s(master.model, 0, master.reply_bytes_max, master.distance_m, worst=False)
+    assert second == pytest.approx(1.0 + typical)
+    assert second < worst - 1.0
+    assert master.timeouts >= 1

@@ -70,6 +70,20 @@ class NodeLinks:
             for link in links
         ]
         self._token: zenoh.LivelinessToken | None = None
+        # The slaves of the links this node masters, by name: when one restarts, the
+        # poll it is awaited on is given up sooner (NodeStack.slave_restarted).
+        self._slaves = {
+            node: scenario.node(node).address
+            for link in scenario.links
+            if link.master == name
+            for node in link.nodes
+            if node != name
+        }
+        self._restarts = (
+            session.liveliness().declare_subscriber(keys.alive(self.swarm), self._on_alive)
+            if self.stack is not None and self._slaves
+            else None
+        )
 
     @property
     def names(self) -> list[str]:
@@ -89,6 +103,14 @@ class NodeLinks:
         """One transmission on ``link`` (handed to its plugin)."""
         self._tx[link].put(packet)
 
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if sample.kind != zenoh.SampleKind.PUT or parsed is None or parsed.node is None:
+            return
+        address = self._slaves.get(parsed.node)
+        if address is not None and self.stack is not None:
+            self.clock.call_soon(self.stack.slave_restarted, address)
+
     def _received(self, link: str, packet: bytes) -> None:
         self.receive(link, packet)
 
@@ -97,5 +119,7 @@ class NodeLinks:
             subscriber.undeclare()
         if self._token is not None:
             self._token.undeclare()
+        if self._restarts is not None:
+            self._restarts.undeclare()
         for publisher in self._tx.values():
             publisher.undeclare()

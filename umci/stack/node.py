@@ -18,12 +18,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 from umci.config import Scenario
 from umci.stack.clock import Cancellable, Clock
 from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
 from umci.stack.gll import FlowQueues
-from umci.stack.mac import Master
+from umci.stack.mac import Master, exchange_s
 from umci.stack.plan import Plan
 from umci.stack.routing import Hop
 
@@ -167,6 +168,29 @@ class NodeStack:
         link.timer = None
         if link.master.expire(self.clock.now):
             self._poll(link)
+
+    def slave_restarted(self, address: int) -> None:
+        """A slave's process started again: a poll it is awaited on most likely reached
+        nobody. Wait no longer than a typical exchange for its reply (one a new process
+        may still send), not the worst case, which on an acoustic link is seconds."""
+        now = self.clock.now
+        for link in self.links.values():
+            master = link.master
+            if master.awaiting != address:
+                continue
+            typical = exchange_s(
+                master.model,
+                0,
+                master.reply_bytes_max,
+                master.distance_m,
+                worst=False,
+                io_latency_s=master.io_latency_s,
+            )
+            if now + typical < master.deadline:
+                master.deadline = now + typical
+                if link.timer is not None:
+                    link.timer.cancel()
+                link.timer = self.clock.at(master.deadline, partial(self._expire, link))
 
     # --- routing ---------------------------------------------------------------------
 

@@ -89,3 +89,13 @@ def test_a_restarted_slave_is_awaited_a_typical_exchange_not_the_worst() -> None
     assert second == pytest.approx(1.0 + typical)
     assert second < worst - 1.0
     assert master.timeouts >= 1
+
+
+def test_a_newer_frame_supersedes_what_its_flow_still_holds() -> None:
+    queues = FlowQueues()
+    queues.push(3, b"old1")
+    queues.push(3, b"old2")
+    queues.push(5, b"other")
+    assert queues.supersede(3, b"new") == 2
+    assert queues.superseded == 2
+    assert [queues.pop(), queues.pop(), queues.pop()] == [b"new", b"other", None]

@@ -25,6 +25,8 @@ class FlowQueues:
         self.per_flow = per_flow
         #: Frames dropped because their flow's FIFO was full (the oldest go first).
         self.dropped = 0
+        #: Frames replaced by a newer one of the same flow (see supersede).
+        self.superseded = 0
         # Flows in round-robin order: the next to serve first.
         self._flows: OrderedDict[int, deque[bytes]] = OrderedDict()
 
@@ -40,6 +42,16 @@ class FlowQueues:
             self.dropped += 1
             return False
         return True
+
+    def supersede(self, flow: int, frame: bytes) -> int:
+        """Queue ``frame`` in place of what its flow still holds (frames it makes stale);
+        how many it replaced."""
+        queue = self._flows.setdefault(flow, deque())
+        replaced = len(queue)
+        queue.clear()
+        queue.append(frame)
+        self.superseded += replaced
+        return replaced
 
     def has(self, flows: Container[int] | None = None) -> bool:
         """Whether a frame of one of ``flows`` (None: any) is waiting."""

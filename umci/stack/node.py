@@ -86,9 +86,18 @@ class NodeStack:
         for link in self.links.values():
             self._poll(link)
 
-    def send(self, frame: Frame) -> None:
-        """Send a frame this node made toward its destination."""
-        self._route(frame, None)
+    def send(self, frame: Frame, *, supersede: bool = False) -> None:
+        """Send a frame this node made toward its destination. ``supersede``: it makes
+        stale whatever this node still holds for the same destination on the way down
+        (the operator's next PDU to a ROV carries everything the older one did)."""
+        hop = self.routing.next_hop(frame.dst) if supersede and frame.dst is not None else None
+        link = self.links.get(hop.link) if hop is not None else None
+        if link is None or frame.dst is None:
+            self._route(frame, None)
+            return
+        self.routing.counts["forwarded"] += 1
+        link.queue.supersede(frame.dst, encode_frame(frame))
+        self._poll(link)
 
     # --- what arrives ------------------------------------------------------------------
 

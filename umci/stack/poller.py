@@ -89,5 +89,7 @@ class OperatorPoller:
             return
         if self.sent is not None:
             self.sent(name, pdu)
-        self.stack.send(Frame(pdu, OPERATOR_ADDRESS, self.address[name]))
+        # A PDU still queued for this ROV (an answer overdue, a relay restarted) is
+        # stale: the session's next one carries the latest sticks and the pending order.
+        self.stack.send(Frame(pdu, OPERATOR_ADDRESS, self.address[name]), supersede=True)
         self._waiting[name] = self.clock.after(self.overdue_s[name], lambda: self._next(name))

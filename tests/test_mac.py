@@ -85,8 +85,11 @@ def test_a_restarted_slave_is_awaited_a_typical_exchange_not_the_worst() -> None
     stack.slave_restarted(relay)
     clock.run(worst)
     second = sent[1][0]
-    typical = exchange_s(master.model, 0, master.reply_bytes_max, master.distance_m, worst=False)
+    # A typical exchange where the relay is, not at the acoustic link's 3.5 km range.
+    distance = Plan(scenario, DEFAULT).hops("relay")[-1].distance_m
+    typical = exchange_s(master.model, 0, master.reply_bytes_max, distance, worst=False)
     assert second == pytest.approx(1.0 + typical)
+    assert typical < 2.5
     assert second < worst - 1.0
     assert master.timeouts >= 1
 

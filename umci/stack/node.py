@@ -75,6 +75,14 @@ class NodeStack:
             for link in scenario.links
             if link.master == name
         }
+        #: Each slave's distance where the scenario places it (for a typical exchange).
+        self._distance = {
+            scenario.node(slave).address: plan.hops(slave)[-1].distance_m
+            for link in scenario.links
+            if link.master == name
+            for slave in link.nodes
+            if slave != name
+        }
         self.deliver: Deliver = lambda frame: None
         #: Frames repaired from a single wrong bit.
         self.repaired = 0
@@ -191,7 +199,7 @@ class NodeStack:
                 master.model,
                 0,
                 master.reply_bytes_max,
-                master.distance_m,
+                self._distance.get(address, master.distance_m),
                 worst=False,
                 io_latency_s=master.io_latency_s,
             )

@@ -70,18 +70,12 @@ class NodeLinks:
             for link in links
         ]
         self._token: zenoh.LivelinessToken | None = None
-        # The slaves of the links this node masters, by name: when one restarts, the
-        # poll it is awaited on is given up sooner (NodeStack.slave_restarted).
-        self._slaves = {
-            node: scenario.node(node).address
-            for link in scenario.links
-            if link.master == name
-            for node in link.nodes
-            if node != name
-        }
+        # When a node restarts, a master gives up sooner the poll it may have missed
+        # (NodeStack.slave_restarted; other nodes' restarts it ignores).
+        self._addresses = {node.name: node.address for node in scenario.nodes}
         self._restarts = (
             session.liveliness().declare_subscriber(keys.alive(self.swarm), self._on_alive)
-            if self.stack is not None and self._slaves
+            if self.stack is not None and self.stack.links
             else None
         )
 
@@ -107,7 +101,7 @@ class NodeLinks:
         parsed = keys.parse(str(sample.key_expr))
         if sample.kind != zenoh.SampleKind.PUT or parsed is None or parsed.node is None:
             return
-        address = self._slaves.get(parsed.node)
+        address = self._addresses.get(parsed.node)
         if address is not None and self.stack is not None:
             self.clock.call_soon(self.stack.slave_restarted, address)
 

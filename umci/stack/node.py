@@ -98,14 +98,7 @@ class NodeStack:
         """Send a frame this node made toward its destination. ``supersede``: it makes
         stale whatever this node still holds for the same destination on the way down
         (the operator's next PDU to a ROV carries everything the older one did)."""
-        hop = self.routing.next_hop(frame.dst) if supersede and frame.dst is not None else None
-        link = self.links.get(hop.link) if hop is not None else None
-        if link is None or frame.dst is None:
-            self._route(frame, None)
-            return
-        self.routing.counts["forwarded"] += 1
-        link.queue.supersede(frame.dst, encode_frame(frame))
-        self._poll(link)
+        self._route(frame, None, supersede=supersede)
 
     # --- what arrives ------------------------------------------------------------------
 
@@ -211,15 +204,15 @@ class NodeStack:
 
     # --- routing ---------------------------------------------------------------------
 
-    def _route(self, frame: Frame, arrived_on: str | None) -> None:
+    def _route(self, frame: Frame, arrived_on: str | None, *, supersede: bool = False) -> None:
         assert frame.dst is not None  # umci frames always carry addresses
         route = self.routing.route(frame.dst, arrived_on)
         if route.deliver:
             self.deliver(frame)
         for hop in route.forward:
-            self._queue(hop, frame)
+            self._queue(hop, frame, supersede=supersede)
 
-    def _queue(self, hop: Hop, frame: Frame) -> None:
+    def _queue(self, hop: Hop, frame: Frame, *, supersede: bool = False) -> None:
         raw = encode_frame(frame)
         assert frame.src is not None  # umci frames always carry both addresses
         assert frame.dst is not None
@@ -227,7 +220,10 @@ class NodeStack:
             self.up_queue.push(frame.src, raw)  # waits for the parent's poll
             return
         link = self.links[hop.link]
-        link.queue.push(frame.dst, raw)
+        if supersede:
+            link.queue.supersede(frame.dst, raw)
+        else:
+            link.queue.push(frame.dst, raw)
         self._poll(link)
 
     @property

@@ -7,10 +7,14 @@ vehicle and the channel service as processes) and watches every ROV's status fro
 a client session. A third of the way in it kills the relay node with SIGKILL; two
 thirds in, the channel service. For each fault it prints how long after the kill
 each ROV's next status reached the operator's client key, counting only statuses
-that arrive once the killed process is back (its liveliness token again): the ones
-arriving before were already past it, in flight on the acoustic link. At the end:
-the swarm's report per ROV (status interval, images), the restarts and the
-children's CPU share.
+that crossed the restarted process. For the channel service, those arriving once
+its liveliness token is back (it holds whatever is on the water). For the relay,
+those the new relay process sent: the bench watches the relay's transmissions on
+its upstream link and the packets the operator receives from it, and a status
+counts once a packet with a frame from that ROV, sent after the relay's token is
+back, has reached the operator (one in flight on the acoustic link from before the
+kill can still arrive seconds later). At the end: the swarm's report per ROV
+(status interval, images), the restarts and the children's CPU share.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from typing import Any
 import zenoh
 
 from umci import config, keys
+from umci.stack.frame import split_packet
 
 SWARM = "twinbot"
 
@@ -57,7 +62,8 @@ def pids_with(*words: str) -> list[int]:
 class Statuses:
     """When each ROV's statuses arrived (monotonic seconds)."""
 
-    def __init__(self, endpoint: str, rovs: dict[int, str]):
+    def __init__(self, endpoint: str, rovs: dict[int, str], relay: str, operator: str, link: str):
+        """``relay``: the node whose packets on ``link`` to ``operator`` are watched."""
         from umci.runtime.zsession import open_session
 
         self.rovs = rovs
@@ -67,11 +73,42 @@ class Statuses:
         self._sub = self.session.declare_subscriber(
             f"{keys.swarm_prefix(SWARM)}/rov/*/status", self._on_status
         )
+        #: The relay's transmissions and what the operator received, (time, bytes).
+        self.sent: list[tuple[float, bytes]] = []
+        self.received: list[tuple[float, bytes]] = []
+        self._packets = [
+            self.session.declare_subscriber(
+                keys.gpli_tx(SWARM, relay, link),
+                lambda sample: self._on_packet(self.sent, sample),
+            ),
+            self.session.declare_subscriber(
+                keys.gpli_rx(SWARM, operator, link),
+                lambda sample: self._on_packet(self.received, sample),
+            ),
+        ]
         #: When each liveliness token (node name, or "simnet") appeared.
         self.alive: dict[str, list[float]] = {}
         self._alive = self.session.liveliness().declare_subscriber(
             f"{keys.swarm_prefix(SWARM)}/*/alive", self._on_alive
         )
+
+    def _on_packet(self, into: list[tuple[float, bytes]], sample: Any) -> None:
+        with self._lock:
+            into.append((time.monotonic(), sample.payload.to_bytes()))
+
+    def crossed(self, t: float) -> dict[str, float]:
+        """For each ROV, when a packet the relay sent after ``t`` with a frame from that
+        ROV reached the operator (the first such)."""
+        with self._lock:
+            new = {raw for x, raw in self.sent if x > t}
+            arrivals = [(x, raw) for x, raw in self.received if x > t and raw in new]
+        out: dict[str, float] = {}
+        for x, raw in arrivals:
+            for frame in split_packet(raw)[0]:
+                name = self.rovs.get(frame.src if frame.src is not None else -1)
+                if frame.payload and name is not None:
+                    out.setdefault(name, x)
+        return out
 
     def _on_alive(self, sample: Any) -> None:
         parsed = keys.parse(str(sample.key_expr))
@@ -90,10 +127,11 @@ class Statuses:
             with self._lock:
                 self.times[self.rovs[parsed.addr]].append(time.monotonic())
 
-    def first_after(self, t: float) -> dict[str, float | None]:
+    def first_after(self, since: dict[str, float]) -> dict[str, float | None]:
+        """For each ROV, its first status at or after ``since[rov]`` (None: none)."""
         with self._lock:
             return {
-                name: next((x - t for x in times if x > t), None)
+                name: next((x for x in times if name in since and x >= since[name]), None)
                 for name, times in self.times.items()
             }
 
@@ -110,18 +148,19 @@ def kill(name: str, *words: str) -> float:
 
 
 def report_fault(
-    name: str, statuses: Statuses, killed: float, process: str, below: list[str]
+    name: str, statuses: Statuses, killed: float, process: str, below: list[str], *, relay: bool
 ) -> None:
     back = statuses.back_after(process, killed)
     if back is None:
         print(f"\n{name}: {process} never came back")
         return
-    after = statuses.first_after(back)
+    since = statuses.crossed(back) if relay else dict.fromkeys(statuses.times, back)
+    after = statuses.first_after(since)
     print(f"\n{name}: back {back - killed:.1f} s after the kill; next status, per ROV")
     print("| ROV | cut off by it | next status after the kill |")
     print("|---|---|---|")
-    for rov, seconds in after.items():
-        shown = "none" if seconds is None else f"{seconds + back - killed:.1f} s"
+    for rov, at in after.items():
+        shown = "none" if at is None else f"{at - killed:.1f} s"
         print(f"| {rov} | {'yes' if rov in below else 'no'} | {shown} |")
 
 
@@ -139,7 +178,10 @@ def main() -> None:
          "--listen", endpoint, "--modems", args.modems],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
-    statuses = Statuses(endpoint, {r.address: r.name for r in scenario.rovs})
+    up = scenario.parent(relay)
+    assert up is not None  # the relay is a ROV: it has a parent
+    rovs = {r.address: r.name for r in scenario.rovs}
+    statuses = Statuses(endpoint, rovs, relay, up[0], up[1])
     started = time.monotonic()
     try:
         time.sleep(args.duration / 3)
@@ -153,9 +195,13 @@ def main() -> None:
             swarm.terminate()
     report = json.loads(out)
     print(f"\nTWINBOT, {args.modems} modems, {time.monotonic() - started:.0f} s")
-    report_fault(f"kill -9 of the relay node {relay}", statuses, relay_killed, relay, below)
+    report_fault(
+        f"kill -9 of the relay node {relay}", statuses, relay_killed, relay, below, relay=True
+    )
     everyone = list(statuses.times)
-    report_fault("kill -9 of the channel service", statuses, water_killed, "simnet", everyone)
+    report_fault(
+        "kill -9 of the channel service", statuses, water_killed, "simnet", everyone, relay=False
+    )
     print("\n| ROV | hops | status every (mean) | max | images |")
     print("|---|---|---|---|---|")
     for name, rov in report["rovs"].items():

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import pytest
 
 from umci import config
 from umci.config import MODEM_CATALOGUE
 from umci.simnet.scheduler import Scheduler
+from umci.stack.frame import Frame, encode_frame, split_packet
 from umci.stack.gll import FlowQueues
 from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
 from umci.stack.node import NodeStack
@@ -67,31 +70,91 @@ def test_an_idle_slave_waits_unless_a_frame_comes_for_it() -> None:
     assert master.next_slave(0.002, has_frame=[3]) == 3
 
 
-def test_a_restarted_slave_is_awaited_a_typical_exchange_not_the_worst() -> None:
-    """The operator polls the TWINBOT relay, which dies: when its new process says it
-    runs, the lost poll is given up after a typical exchange, not the acoustic worst."""
-    scenario = config.load_default()
+def _operator_stack() -> tuple[Scheduler, NodeStack, list[float]]:
+    """The TWINBOT operator's stack, polling the relay over the acoustic link."""
     clock = Scheduler()
-    sent: list[tuple[float, str]] = []
-    stack = NodeStack(Plan(scenario, DEFAULT), "operator", clock, lambda link, raw: sent.append(
-        (clock.now, link)))  # fmt: skip
+    sent: list[float] = []
+    stack = NodeStack(Plan(config.load_default(), DEFAULT), "operator", clock,
+                      lambda link, raw: sent.append(clock.now))  # fmt: skip
     stack.start()
+    return clock, stack, sent
+
+
+@pytest.mark.parametrize("restart_s", [1.0, 5.0])
+@pytest.mark.parametrize("restarted", ["slave", "medium"])
+def test_a_restarted_slave_is_awaited_a_typical_exchange_not_the_worst(
+    restart_s: float, restarted: str
+) -> None:
+    """The operator polls the TWINBOT relay, which dies (or the channel service does):
+    when the new process says it runs, the lost poll is given up a typical exchange
+    after it was sent, or at once if that has passed, not after the acoustic worst
+    case."""
+    scenario = config.load_default()
+    clock, stack, sent = _operator_stack()
     (link,) = stack.links.values()
     master = link.master
     relay = scenario.node("relay").address
     assert master.awaiting == relay
     worst = master.deadline
-    clock.run(1.0)
-    stack.slave_restarted(relay)
+    clock.run(restart_s)
+    if restarted == "slave":
+        stack.slave_restarted(relay)
+    else:
+        stack.medium_restarted()
     clock.run(worst)
-    second = sent[1][0]
     # A typical exchange where the relay is, not at the acoustic link's 3.5 km range.
     distance = Plan(scenario, DEFAULT).hops("relay")[-1].distance_m
     typical = exchange_s(master.model, 0, master.reply_bytes_max, distance, worst=False)
-    assert second == pytest.approx(1.0 + typical)
-    assert typical < 2.5
-    assert second < worst - 1.0
+    assert sent[1] == pytest.approx(max(restart_s, typical))
+    assert sent[1] < worst - 3.0
     assert master.timeouts >= 1
+
+
+def test_a_poll_carries_a_frame_for_every_node_below_and_a_reply_all_that_waits() -> None:
+    """The relay of TWINBOT has five ROVs below it on the acoustic link: one poll takes
+    the operator's PDU to each, one reply brings up what all five have queued."""
+    scenario = config.load_default()
+    plan = Plan(scenario, DEFAULT)
+    clock = Scheduler()
+    packets: list[tuple[str, str, bytes]] = []
+    stacks: dict[str, NodeStack] = {}
+    for name in ("operator", "relay"):
+        stacks[name] = NodeStack(plan, name, clock, lambda link, raw, name=name: packets.append(
+            (name, link, raw)))  # fmt: skip
+    rovs = [r.address for r in scenario.rovs]
+    stacks["operator"].start()  # a bare poll of the relay
+    stacks["relay"].send(Frame(b"own", 1, 0))  # the relay's own reply, and its children's
+    for address in rovs[1:]:
+        stacks["relay"].up_queue.push(address, encode_frame(Frame(bytes(90), address, 0)))
+    for address in rovs:  # the operator's next PDUs wait for the reply
+        stacks["operator"].send(Frame(bytes([address]) * 10, 0, address))
+    assert len(packets) == 1
+    stacks["relay"].receive("ac0", packets[0][2])
+    node, link, reply = packets[-1]
+    assert (node, link) == ("relay", "ac0")
+    assert len(reply) <= plan.master(scenario.link("ac0")).reply_bytes_max
+    assert sorted(f.src for f in split_packet(reply)[0]) == rovs
+    stacks["operator"].receive("ac0", reply)
+    node, link, poll = packets[-1]
+    assert (node, link) == ("operator", "ac0")
+    assert sorted(f.dst for f in split_packet(poll)[0]) == rovs
+    stacks["relay"].receive("ac0", poll)
+    # The PDUs go on down rf1, those for each slave's subtree in one poll.
+    down = [split_packet(raw)[0] for n, lk, raw in packets if (n, lk) == ("relay", "rf1")]
+    assert {f.dst for f in down[-1]} in ({2, 3}, {4, 5})
+
+
+def test_a_full_flow_waits_for_the_next_transmission() -> None:
+    queues = FlowQueues()
+    queues.push(3, b"a" * 60)
+    queues.push(3, b"b" * 60)
+    queues.push(5, b"c" * 30)
+    queues.push(5, b"d" * 50)
+    # In turn: a (60), c (30); then neither b (60) nor d (50) fits in what is left.
+    assert queues.pop_fitting(100) == [b"a" * 60, b"c" * 30]
+    assert queues.pop_fitting(10) == [b"b" * 60]  # a frame too big alone still goes
+    assert queues.pop_fitting(100, {5}) == [b"d" * 50]
+    assert queues.pop_fitting(100) == []
 
 
 def test_a_newer_frame_supersedes_what_its_flow_still_holds() -> None:
@@ -102,3 +165,48 @@ def test_a_newer_frame_supersedes_what_its_flow_still_holds() -> None:
     assert queues.supersede(3, b"new") == 2
     assert queues.superseded == 2
     assert [queues.pop(), queues.pop(), queues.pop()] == [b"new", b"other", None]
+
+
+def _iv1_and_iv2(answer: bool) -> tuple[Scheduler, NodeStack, list[tuple[float, bytes]]]:
+    """TWINBOT's iv1 (slave on rf1, master of the optical vlc1) and iv2 below it, the
+    optical link a 1 ms hop each way; iv2 answers every PDU (if ``answer``)."""
+    scenario = config.load_default()
+    plan = Plan(scenario, DEFAULT)
+    clock = Scheduler()
+    up: list[tuple[float, bytes]] = []
+    stacks: dict[str, NodeStack] = {}
+
+    def transmit(node: str, link: str, raw: bytes) -> None:
+        if link == "rf1":
+            up.append((clock.now, raw))
+        elif answer:
+            other = "iv2" if node == "iv1" else "iv1"
+            clock.after(0.001, lambda: stacks[other].receive("vlc1", raw))
+
+    for name in ("iv1", "iv2"):
+        stacks[name] = NodeStack(plan, name, clock, partial(transmit, name))
+    stacks["iv1"].deliver = lambda frame: stacks["iv1"].send(Frame(b"iv1 answer", 2, 0))
+    stacks["iv2"].deliver = lambda frame: stacks["iv2"].send(Frame(b"iv2 answer", 3, 0))
+    return clock, stacks["iv1"], up
+
+
+@pytest.mark.parametrize("answer", [True, False])
+def test_a_relay_cuts_through_a_fast_link_below_it(answer: bool) -> None:
+    """iv1 is polled on RF with PDUs for itself and for iv2, behind the optical link:
+    it answers once iv2's answer is in, so both go up in one reply; with iv2 silent,
+    when the hold its master allows for it is over, with its own answer alone."""
+    clock, iv1, up = _iv1_and_iv2(answer)
+    plan = Plan(config.load_default(), DEFAULT)
+    hold = plan.cut_through_s("iv1")
+    assert 0 < hold < 0.1 * plan.master(config.load_default().link("rf1")).slot_s(0)
+    poll = encode_frame(Frame(b"pdu", 1, 2)) + encode_frame(Frame(b"pdu", 1, 3))
+    iv1.receive("rf1", poll)
+    clock.run(1.0)
+    ((when, reply),) = up
+    sources = sorted(f.src for f in split_packet(reply)[0])
+    if answer:
+        assert sources == [2, 3]
+        assert 0 < when < hold
+    else:
+        assert sources == [2]
+        assert when == pytest.approx(hold)

@@ -19,8 +19,9 @@ import pytest
 import zenoh
 
 from tests.conftest import free_port
-from umci import keys
+from umci import config, keys
 from umci.runtime import messages
+from umci.runtime.swarm import FIRST_BACKOFF_S, HEALTHY_S, Child, Swarm
 from umci.runtime.zsession import open_session
 from umci.stack.frame import Frame, encode_frame
 from umci.stack.recovery import Position
@@ -353,6 +354,32 @@ def test_umci_swarm_runs_supervises_and_leaves_nothing_behind(tmp_path: Path) ->
     assert (tmp_path / "node-bluerov.log").read_text()
 
 
+def test_a_child_that_had_run_a_while_restarts_at_once_a_crash_loop_backs_off(
+    tmp_path: Path,
+) -> None:
+    """A relay node killed after a minute of work is started again in the same pass of
+    the supervisor (its children wait for it); one dying again at once waits 0.2 s."""
+    swarm = Swarm(config.load_default(), tmp_path / "s.yaml", "tcp/127.0.0.1:1", tmp_path)
+    child = Child("node relay", [sys.executable, "-c", "raise SystemExit(3)"],
+                  tmp_path / "child.log")  # fmt: skip
+    swarm.children = [child]
+    swarm._spawn(child)
+    assert child.proc is not None
+    child.proc.wait()
+    child.started -= HEALTHY_S + 1  # as if it had run for a minute
+    notes = swarm.supervise()
+    assert notes == ["node relay exited (3); restarting in 0 s", "node relay restarted"]
+    assert child.proc is not None
+    child.proc.wait()
+    notes = swarm.supervise()
+    assert notes == [f"node relay exited (3); restarting in {FIRST_BACKOFF_S:g} s"]
+    assert child.proc is None
+    time.sleep(FIRST_BACKOFF_S)
+    assert swarm.supervise() == ["node relay restarted"]
+    assert child.restarts == 2
+    child.proc.wait()
+
+
 def test_the_s100_plugin_runs_unchanged_against_emulated_modems(
     procs: Processes, tmp_path: Path
 ) -> None:
@@ -376,6 +403,13 @@ def test_the_s100_plugin_runs_unchanged_against_emulated_modems(
             time.sleep(0.5)
         assert wait_for(lambda: len(watch.got[RX]) == 2, timeout=10)
         assert [data for _, data in watch.got[RX]] == frames
+        # A packet of several frames (a poll for a whole subtree) is handed up whole:
+        # a slave answers each sample, so split it would answer twice.
+        packet = FRAME + encode_frame(Frame(b"for the ROV below", 0, 2))
+        watch.session.put(TX, packet)
+        assert wait_for(lambda: len(watch.got[RX]) == 3, timeout=10)
+        time.sleep(0.5)
+        assert [data for _, data in watch.got[RX][2:]] == [packet]
         # Pull the modem's cable: the plugin says so, and resumes when it is back.
         procs.stop("emu-operator", signal.SIGKILL)
         assert wait_for(lambda: "lost" in (watch.last_state(STATE) or {}).get("state", ""))
@@ -385,7 +419,7 @@ def test_the_s100_plugin_runs_unchanged_against_emulated_modems(
         assert wait_for(lambda: (watch.last_state(STATE) or {}).get("state") == "up", timeout=30)
         time.sleep(1.0)
         watch.session.put(TX, FRAME)
-        assert wait_for(lambda: len(watch.got[RX]) == 3, timeout=10)
+        assert wait_for(lambda: len(watch.got[RX]) == 4, timeout=10)
         assert watch.got[RX][-1][1] == FRAME
     finally:
         watch.close()

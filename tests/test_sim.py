@@ -9,7 +9,14 @@ import pytest
 from tests.helpers import run_umci
 from umci import config
 from umci.errors import ConfigError
+from umci.simnet.rov import ModelPilot, SimRov, node_position
+from umci.simnet.scheduler import Scheduler
+from umci.simnet.vehicle import Vehicle
 from umci.simnet.world import SimOptions, simulate
+from umci.stack.cycle import OneLink
+from umci.stack.operator_session import OperatorSession
+from umci.stack.profile import DEFAULT
+from umci.stack.rov_pdu import decode_rov_pdu
 
 MERBOTS = config.load_packaged("merbots")
 
@@ -138,3 +145,28 @@ def test_bulk_bursts_never_collide_without_bit_errors() -> None:
     report = simulate(MERBOTS, SimOptions(duration_s=600, seed=2, ber=0.0, script="bulk"))
     assert all(link["lost"]["collision"] == 0 for link in report["links"].values())
     assert report["images"]["bluerov"]["delivered"] >= 20
+
+
+def test_the_first_reply_carries_a_trunk_before_the_autopilot_knows_the_position() -> None:
+    """In real time the autopilot reports its first position a while after the ROV
+    starts, and the operator may poll before that: the reply must carry a trunk as in
+    virtual time, not a bare status (a 21-byte frame whose short delay doubled the ROV's
+    delay jitter in bench/realtime.py)."""
+
+    class NoPositionYet(ModelPilot):
+        position_known = False
+
+    node = MERBOTS.node("bluerov")
+    link = OneLink(DEFAULT, MERBOTS.modem_of("rf0"))
+    scheduler = Scheduler()
+    sent: list[list[bytes]] = []
+    rov = SimRov(
+        scheduler, node, link.rov_params(), seed=1, send=sent.append, log=lambda _: None,
+        pilot=NoPositionYet(Vehicle(node_position(node), node.pose.yaw_deg)),
+    )  # fmt: skip
+    scheduler.run(0.5)  # the ROV has been up for a few vehicle steps: no poll yet
+    poll = OperatorSession(link.operator_params()).next_pdu(scheduler.now)
+    assert poll is not None
+    rov.receive([poll])
+    (reply,) = sent[-1]
+    assert decode_rov_pdu(reply).trunk

@@ -70,8 +70,12 @@ class NodeLinks:
             for link in links
         ]
         self._token: zenoh.LivelinessToken | None = None
-        # When a node restarts, a master gives up sooner the poll it may have missed
-        # (NodeStack.slave_restarted; other nodes' restarts it ignores).
+        #: ``restarted(node)``: what the agent does when another node (re)starts, run on
+        #: the loop before the stack gives up the poll that node may have missed, so
+        #: the next poll already carries what the agent sends it again.
+        self.restarted: Callable[[str], None] = lambda node: None
+        # When a node or the channel service restarts, a master gives up sooner the
+        # poll that may have been lost (NodeStack.slave_restarted, medium_restarted).
         self._addresses = {node.name: node.address for node in scenario.nodes}
         self._restarts = (
             session.liveliness().declare_subscriber(keys.alive(self.swarm), self._on_alive)
@@ -101,9 +105,17 @@ class NodeLinks:
         parsed = keys.parse(str(sample.key_expr))
         if sample.kind != zenoh.SampleKind.PUT or parsed is None or parsed.node is None:
             return
+        if str(sample.key_expr) == keys.simnet_alive(self.swarm) and self.stack is not None:
+            self.clock.call_soon(self.stack.medium_restarted)
+            return
         address = self._addresses.get(parsed.node)
-        if address is not None and self.stack is not None:
-            self.clock.call_soon(self.stack.slave_restarted, address)
+        if address is not None and parsed.node != self.name:
+            self.clock.call_soon(self._restarted, parsed.node, address)
+
+    def _restarted(self, node: str, address: int) -> None:
+        self.restarted(node)
+        if self.stack is not None:
+            self.stack.slave_restarted(address)
 
     def _received(self, link: str, packet: bytes) -> None:
         self.receive(link, packet)

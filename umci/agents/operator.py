@@ -92,28 +92,22 @@ class OperatorAgent:
             node.name: [r.name for r in scenario.rovs if node.name in scenario.path_to(r.name)]
             for node in scenario.rovs
         }
-        self._alive = session.liveliness().declare_subscriber(
-            keys.alive(self.swarm), self._on_alive
-        )
+        links.restarted = self._restarted
 
     def start(self) -> None:
         self.driver.start()
 
     def close(self) -> None:
-        self._alive.undeclare()
         self._queryable.undeclare()
 
-    def _on_alive(self, sample: zenoh.Sample) -> None:
+    def _restarted(self, node: str) -> None:
         """A node (re)started: what it held is gone, so poll its subtree at once rather
         than after the overdue time."""
-        parsed = keys.parse(str(sample.key_expr))
-        if sample.kind != zenoh.SampleKind.PUT or parsed is None or parsed.node is None:
-            return
         if self.poller is None:
             return  # the fixed cycle polls every ROV every few cycles anyway
-        for name in self._below.get(parsed.node, []):
-            log.info("%s is back: polling %s now", parsed.node, name)
-            self.clock.call_soon(self.poller.resend, name)
+        for name in self._below.get(node, []):
+            log.info("%s is back: polling %s now", node, name)
+            self.poller.resend(name)
 
     # --- what the sessions report -------------------------------------------------------
 

@@ -17,6 +17,7 @@ session parameters of the operator's fixed cycle
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import zenoh
@@ -56,15 +57,23 @@ class RovAgent:
         state_dir: Path | None = None,
     ):
         """``state_dir``: where the order sequence is kept across restarts (None: not kept)."""
-        debt.warm_up()
+        # A restarted relay's children wait for its token: open the camera (the
+        # simulated one builds its seabed, half a second of numpy, which mostly runs
+        # without the GIL) while DEBT's kernels load.
+        with ThreadPoolExecutor(1, thread_name_prefix="camera") as pool:
+            camera = pool.submit(
+                open_camera,
+                node.camera,
+                seed=seed,
+                seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M,
+            )
+            debt.warm_up()
+            self.camera = camera.result()
         vehicle = None if builtin_vehicle else node.vehicle
         self.autopilot = (
             None
             if vehicle is None
             else Autopilot(vehicle.mavlink, AutopilotParams(use_guided=vehicle.guided))
-        )
-        self.camera = open_camera(
-            node.camera, seed=seed, seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M
         )
         #: Whether this agent tells the channel service where the ROV is.
         self.publishes_pose = vehicle is None or not vehicle.simulated

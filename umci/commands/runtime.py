@@ -20,6 +20,10 @@ log = logging.getLogger("umci")
 
 #: How often ``umci simnet`` logs what it carried.
 SIMNET_REPORT_S = 10.0
+#: How often ``umci swarm`` looks for children that died: a relay's restart waits for it.
+SUPERVISE_INTERVAL_S = 0.05
+#: How often its live table is redrawn.
+TABLE_INTERVAL_S = 0.5
 
 
 def register(subparsers: Any) -> None:
@@ -397,11 +401,14 @@ def run_swarm(args: argparse.Namespace) -> int:
     deadline = None if args.duration is None else time.monotonic() + args.duration
     try:
         with _live_table(swarm) as refresh:
+            shown = 0.0
             while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
                 for note in swarm.supervise():
                     print(f"umci swarm: {note}", file=sys.stderr, flush=True)
-                refresh()
-                stop.wait(0.5)
+                if time.monotonic() - shown >= TABLE_INTERVAL_S:
+                    refresh()
+                    shown = time.monotonic()
+                stop.wait(SUPERVISE_INTERVAL_S)
     finally:
         swarm.stop()
     report = swarm.report()

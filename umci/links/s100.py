@@ -8,8 +8,12 @@ modem's buffer would not overrun; since the modem sends at the CR LF, that delay
 every packet by its own airtime. This plugin keeps account of the modem's TX FIFO
 instead: a packet that fits the room left goes in one write, and only what does not
 fit is chunked and paced. It reads the port through a notification filter and the
-stream deframer, and publishes each frame found on ``rx``. The port's life (reopening it
-when it fails, dropping frames meanwhile) is :class:`~umci.links.serial_plugin.SerialPlugin`'s.
+stream deframer, and publishes on ``rx`` the frames of each packet together, as one
+sample: the frames found until the line has been quiet for a few characters' time
+(the modem writes a packet it received in one go). A TDMA slave answers once per
+sample, so a poll carrying frames for several ROVs must reach it whole. The port's
+life (reopening it when it fails, dropping frames meanwhile) is
+:class:`~umci.links.serial_plugin.SerialPlugin`'s.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ TERMINATOR = b"\r\n"
 CHUNK_BYTES = 40
 #: How long the line may stay quiet before a half-read candidate frame is given up.
 IDLE_S = 0.5
+#: Characters of quiet after a frame that end a packet (and never under 2 ms).
+QUIET_CHARACTERS = 4
 
 
 class S100Link(SerialPlugin):
@@ -70,13 +76,16 @@ class S100Link(SerialPlugin):
     def serve(self, port: serial.Serial, stop: threading.Event) -> None:
         self._set_state("up")
         filt, deframer = NotificationFilter(), Deframer()
+        quiet_s = max(0.002, QUIET_CHARACTERS * 10 / self.baud)
+        packet: list[Frame] = []
         quiet_since = time.monotonic()
         while not stop.is_set():
             self._write_pending(port)
             chunk = port.read(max(1, port.in_waiting))
             if not chunk:
                 if time.monotonic() - quiet_since > IDLE_S:
-                    self._frames(deframer.feed(filt.flush()) + deframer.idle())
+                    packet += deframer.feed(filt.flush()) + deframer.idle()
+                    self._hand_up(packet)
                     quiet_since = time.monotonic()
                 continue
             quiet_since = time.monotonic()
@@ -85,13 +94,18 @@ class S100Link(SerialPlugin):
                 self.last_notification = note.decode(errors="replace")
                 self._count("notifications")
                 log.debug("%s: modem says %s", self.port_name, self.last_notification)
-            self._frames(deframer.feed(data))
+            packet += deframer.feed(data)
+            if packet and not port.in_waiting:
+                time.sleep(quiet_s)  # the rest of the packet may still be on the line
+                if not port.in_waiting:
+                    self._hand_up(packet)
 
-    def _frames(self, frames: list[Frame]) -> None:
-        for frame in frames:
-            self._rx.put(encode_frame(frame))
-        if frames:
-            self._count("rx_frames", len(frames))
+    def _hand_up(self, packet: list[Frame]) -> None:
+        """Publish the frames of one packet as one sample, and forget them."""
+        if packet:
+            self._rx.put(b"".join(encode_frame(frame) for frame in packet))
+            self._count("rx_frames", len(packet))
+            packet.clear()
 
     def _write_pending(self, port: serial.Serial) -> None:
         """Write the node's frames, each with the terminator: at once what the modem's

@@ -12,6 +12,7 @@ Subclasses say how to talk to their modem (:meth:`SerialPlugin.serve`).
 from __future__ import annotations
 
 import abc
+import contextlib
 import logging
 import queue
 import threading
@@ -47,6 +48,8 @@ class SerialPlugin(abc.ABC):
         self.state = "opening"
         self._outbox: queue.Queue[bytes] = queue.Queue(OUTBOX)
         self._lock = threading.Lock()
+        #: The open port, while it is served.
+        self._port: serial.Serial | None = None
         self._rx = session.declare_publisher(keys.gpli_rx(swarm, node, link))
         self._state_pub = session.declare_publisher(
             keys.gpli_state(swarm, node, link), encoding=zenoh.Encoding(messages.MSGPACK)
@@ -77,6 +80,18 @@ class SerialPlugin(abc.ABC):
             self._outbox.put_nowait(sample.payload.to_bytes())
         except queue.Full:
             self._count("tx_overflow")
+            return
+        self._wake()
+
+    def _wake(self) -> None:
+        """Cut the serve loop's read short, so that it writes the new frame now: it
+        reads with a 50 ms timeout, and a frame waiting that long would overrun what
+        the TDMA slots allow the I/O path (25 ms each way). Ports without
+        ``cancel_read`` (some URL schemes) write at the next timeout."""
+        cancel = getattr(self._port, "cancel_read", None)
+        if cancel is not None:
+            with contextlib.suppress(OSError):  # the port closed meanwhile: nothing to wake
+                cancel()
 
     def _count(self, what: str, n: int = 1) -> None:
         with self._lock:
@@ -102,12 +117,14 @@ class SerialPlugin(abc.ABC):
                 retry = min(retry * 2, MAX_RETRY_S)
                 continue
             retry = 0.2
+            self._port = port
             try:
                 self.serve(port, stop)
             except (serial.SerialException, OSError) as exc:
                 self._set_state(f"device lost: {exc}")
                 self._count("device_lost")
             finally:
+                self._port = None
                 port.close()
         self._tx.undeclare()
 

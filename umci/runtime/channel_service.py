@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import random
 from collections import Counter
 from typing import Any
 
@@ -31,7 +30,7 @@ from umci.config import Scenario
 from umci.errors import DecodeError
 from umci.runtime import messages
 from umci.runtime.clock import RealTimeClock
-from umci.simnet.channel import Channel
+from umci.simnet.channel import Channel, link_rng
 from umci.simnet.report import direction_report
 from umci.stack.frame import Framing, encode_frame, split_packet
 from umci.stack.recovery import Position
@@ -71,7 +70,7 @@ class ChannelService:
                 model,
                 list(link.nodes),
                 scheduler=self.clock,
-                rng=random.Random(f"{seed}:{link.name}"),
+                rng=link_rng(seed, link.name, scenario),
                 position=self.positions.__getitem__,
                 deliver=lambda receiver, sender, packet, name=link.name: self._deliver(
                     name, receiver, sender, packet

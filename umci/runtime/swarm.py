@@ -32,7 +32,8 @@ from umci.config import Medium, Scenario
 from umci.runtime import messages
 from umci.runtime.zsession import open_session
 
-#: A child that dies is started again after 0.2 s, then 0.4, 0.8 ... up to 30 s.
+#: A child that dies in its first minute is started again after 0.2 s, then 0.4,
+#: 0.8 ... up to 30 s; one that had run longer (a crash, not a crash loop) at once.
 FIRST_BACKOFF_S = 0.2
 MAX_BACKOFF_S = 30.0
 #: A child that ran this long before dying starts its backoff afresh.
@@ -170,14 +171,14 @@ class Swarm:
             proc = child.proc
             if proc is not None and proc.poll() is not None:
                 if now - child.started > HEALTHY_S:
-                    child.backoff_s = FIRST_BACKOFF_S
+                    child.backoff_s = 0.0
                 child.due = now + child.backoff_s
                 notes.append(
                     f"{child.name} exited ({proc.returncode}); restarting in {child.backoff_s:g} s"
                 )
-                child.backoff_s = min(child.backoff_s * 2, MAX_BACKOFF_S)
+                child.backoff_s = min(max(FIRST_BACKOFF_S, child.backoff_s * 2), MAX_BACKOFF_S)
                 child.proc = None
-            elif proc is None and now >= child.due:
+            if child.proc is None and now >= child.due:
                 child.restarts += 1
                 self._spawn(child)
                 notes.append(f"{child.name} restarted")

@@ -133,9 +133,14 @@ def generated_seabed(seed: int, size: int = FLOOR_PIXELS) -> np.ndarray:
         relief += weight * _periodic_noise(rng, cells, size)
     light = np.clip(110 + relief, 0, 255)
     # Water takes red first, then green: a sand bottom a few metres down reads blue-green.
-    gains = np.array([0.95, 0.9, 0.6], np.float32)
-    offsets = np.array([40.0, 25.0, 0.0], np.float32)
-    floor: np.ndarray = np.clip(light[..., None] * gains + offsets, 0, 255).astype(np.uint8)
+    # One channel at a time, in place: a node restart waits for this texture.
+    floor = np.empty((size, size, 3), np.uint8)
+    channel = np.empty_like(light)
+    for c, (gain, offset) in enumerate(((0.95, 40.0), (0.9, 25.0), (0.6, 0.0))):
+        np.multiply(light, np.float32(gain), out=channel)
+        channel += np.float32(offset)
+        np.clip(channel, 0, 255, out=channel)
+        floor[..., c] = channel
     return floor
 
 

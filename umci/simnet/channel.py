@@ -42,8 +42,9 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from umci.config import ModemModel
+from umci.config import ModemModel, Scenario
 from umci.stack.clock import Clock
+from umci.stack.cycle import is_one_link
 from umci.stack.recovery import Position
 
 #: Gap between two frames of one modem's FIFO, as in the original simulator.
@@ -310,3 +311,13 @@ def mean_std(values: list[float]) -> tuple[float, float]:
         return 0.0, 0.0
     mean = sum(values) / len(values)
     return mean, math.sqrt(sum((v - mean) ** 2 for v in values) / len(values))
+
+
+def link_rng(seed: int, link: str, scenario: Scenario) -> random.Random:
+    """The random stream of ``link``'s channel, the same in virtual and in real time
+    (``umci sim`` and ``umci simnet``), so that a real-time run of a scenario and seed
+    draws the latencies and errors the simulator drew, and comparing the two shows
+    what real time adds rather than two samples' noise. Each link of a multi-hop
+    scenario has its own; the one link of a one-link scenario takes the seed itself,
+    the stream Table 4's figures on record were drawn from."""
+    return random.Random(seed if is_one_link(scenario) else f"{seed}:{link}")

@@ -240,7 +240,11 @@ class SimRov:
             self.session.order_finished()
         if not self.vehicle.position_known:
             # No position from the autopilot yet: a breadcrumb laid now would mark the
-            # origin as a place the link reached.
+            # origin as a place the link reached. The camera needs none: code the image
+            # anyway, so that a poll arriving before the autopilot's first position (as
+            # the first poll often does) is answered with a trunk, as in virtual time.
+            if self.session.wants_image:
+                self._offer_image()
             self.scheduler.after(VEHICLE_STEP_S, self._step)
             return
         self.session.update_vehicle(

@@ -12,14 +12,13 @@ interval) come from :class:`~umci.stack.plan.Plan`.
 
 from __future__ import annotations
 
-import random
 import time
 from collections import deque
 from typing import Any
 
 from umci.config import Scenario
 from umci.errors import ConfigError
-from umci.simnet.channel import Channel, mean_std
+from umci.simnet.channel import Channel, link_rng, mean_std
 from umci.simnet.report import Recorder, direction_report, run_header
 from umci.simnet.rov import SimRov, node_position
 from umci.simnet.scheduler import Scheduler
@@ -61,7 +60,7 @@ class SwarmWorld:
                 models[link.name],
                 list(link.nodes),
                 scheduler=self.scheduler,
-                rng=random.Random(f"{options.seed}:{link.name}"),
+                rng=link_rng(options.seed, link.name, scenario),
                 position=self.position,
                 deliver=lambda receiver, sender, packet, name=link.name: self.stacks[
                     receiver

@@ -15,7 +15,6 @@ experiment); relays and several hops come with the multi-robot issue.
 from __future__ import annotations
 
 import math
-import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,7 +23,7 @@ from typing import Any
 from umci.config import Node, Scenario
 from umci.errors import ConfigError
 from umci.simnet import SCRIPTS
-from umci.simnet.channel import Channel
+from umci.simnet.channel import Channel, link_rng
 from umci.simnet.report import Recorder, direction_report, run_header
 from umci.simnet.rov import DEFAULT_IMAGE_BYTES, SimRov, node_position
 from umci.simnet.scheduler import Scheduler
@@ -185,7 +184,7 @@ class World:
             model,
             list(link.nodes),
             scheduler=self.scheduler,
-            rng=random.Random(options.seed),
+            rng=link_rng(options.seed, link.name, scenario),
             position=self._where,
             deliver=self._deliver,
             terminator_bytes=model.terminator_bytes,

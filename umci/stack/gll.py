@@ -2,7 +2,8 @@
 
 A relay's link carries the traffic of several ROVs at once. Each flow (a destination
 going down, a source going up) gets its own FIFO of a few frames, so one talkative
-ROV cannot crowd out the others, and frames leave round-robin between flows. When a
+ROV cannot crowd out the others, and frames leave round-robin between flows, one or
+as many as fit in a transmission (:meth:`FlowQueues.pop_fitting`). When a
 flow's FIFO is full the oldest frame is dropped and counted: a stale teleoperation
 order or status is worth less than the fresh one behind it.
 """
@@ -65,3 +66,24 @@ class FlowQueues:
                 self._flows.move_to_end(flow)  # it was served: the others go first
                 return frame
         return None
+
+    def pop_fitting(self, budget: int, flows: Container[int] | None = None) -> list[bytes]:
+        """Frames for one transmission of at most ``budget`` bytes: the next frame of each
+        flow in turn among ``flows`` (None: any), round after round, while they fit.
+
+        The first frame is taken even if it alone exceeds ``budget``, so no frame waits
+        forever; a flow whose next frame does not fit is passed over for this one.
+        """
+        out: list[bytes] = []
+        left = budget
+        while True:
+            for flow, queue in self._flows.items():
+                wanted = queue and (flows is None or flow in flows)
+                if wanted and (not out or len(queue[0]) <= left):
+                    frame = queue.popleft()
+                    self._flows.move_to_end(flow)
+                    out.append(frame)
+                    left -= len(frame)
+                    break
+            else:
+                return out

@@ -1,12 +1,18 @@
 """Multi-hop TDMA: on every link the master polls its slaves in turn, one exchange at a time.
 
 The end of a link nearer the operator is its master. It sends each slave in turn a
-poll: the next frame queued for that slave's subtree, or a bare poll (a frame with
-no payload) when none is. The slave answers every poll with exactly one frame: the
-next one it has toward the operator (its own RCP reply or one it forwards), or a
-bare reply. The master sends nothing else until the reply has arrived, or, if it was
-lost, until the longest time a reply can take (:func:`exchange_s`), so two
-transmissions of one link never overlap: no collisions by construction.
+poll: the frames queued for that slave's subtree, as many as fit in the poll's
+budget, or a bare poll (a frame with no payload) when none is. The slave answers
+every poll with one transmission: the frames it has toward the operator (its own RCP
+reply, those it forwards) up to the reply's budget, or a bare reply. The master
+sends nothing else until the reply has arrived, or, if it was lost, until the
+longest time a reply can take (:func:`exchange_s`), so two transmissions of one link
+never overlap: no collisions by construction.
+
+The budgets (:meth:`umci.stack.plan.Plan.master`) let one exchange carry a frame of
+every ROV of the subtree: on an acoustic link, where each exchange costs a second of
+modem latency before a byte moves, five ROVs behind one relay then share that second
+instead of paying it one after the other.
 
 A slave that had nothing to say and got nothing is polled again only after
 ``idle_poll_s`` (unless a frame for it arrives first), so a fast optical link does
@@ -76,17 +82,24 @@ class Master:
     model: ModemModel
     #: The slaves' addresses, in polling order.
     slaves: Sequence[int]
-    #: Bytes of the largest frame a slave may send in reply.
+    #: Bytes a slave's reply may carry (its frames back to back).
     reply_bytes_max: int
     #: Distance bound for propagation (the link's range).
     distance_m: float
     #: Each frame's time between a node and the air, outside the modem (see exchange_s).
     io_latency_s: float = 0.0
+    #: Bytes a poll may carry (0: one frame).
+    poll_bytes_max: int = 0
+    #: The longest a slave may hold its reply before sending it (a relay cutting
+    #: through a fast link below it, :meth:`umci.stack.plan.Plan.cut_through_s`).
+    hold_s: float = 0.0
     polls: int = 0
     replies: int = 0
     timeouts: int = 0
-    #: The slave whose reply is awaited, and the time after which it is given up.
+    #: The slave whose reply is awaited, when its poll went, and the time after which
+    #: it is given up.
     awaiting: int | None = None
+    polled_at: float = 0.0
     deadline: float = 0.0
     _turn: int = 0
     #: When each slave may next be polled with nothing to carry.
@@ -96,7 +109,7 @@ class Master:
         """How long an exchange with a poll of ``poll_bytes`` may take (at the link's
         range, or at ``distance_m``)."""
         distance = self.distance_m if distance_m is None else distance_m
-        return exchange_s(
+        return self.hold_s + exchange_s(
             self.model, poll_bytes, self.reply_bytes_max, distance, io_latency_s=self.io_latency_s
         )
 
@@ -124,6 +137,7 @@ class Master:
         """A poll of ``poll_bytes`` went to ``slave``: wait for its reply; returns the deadline."""
         self.polls += 1
         self.awaiting = slave
+        self.polled_at = now
         self.deadline = now + self.slot_s(poll_bytes)
         return self.deadline
 

@@ -2,11 +2,14 @@
 
 A relay is a slave on its upstream link and the master of its downstream ones
 (:mod:`umci.stack.mac`). On a link it masters it polls each slave in turn with the
-next frame queued for that slave's subtree, or a bare poll, and waits for the reply
-or the worst-case exchange; on its upstream link it answers every poll meant for it
-or its subtree with the next frame waiting to go up, or a bare reply. Frames wait in
-per-flow queues (:mod:`umci.stack.gll`) and follow the static routes
-(:mod:`umci.stack.routing`); frames for the node itself go to ``deliver``.
+frames queued for that slave's subtree (as many as the poll's budget takes), or a
+bare poll, and waits for the reply or the worst-case exchange; on its upstream link
+it answers every poll meant for it or its subtree with the frames waiting to go up
+(up to the reply's budget), or a bare reply; when the poll sent frames down a link
+much faster than its upstream one, it answers once their exchanges are over
+(cut-through). Frames wait in per-flow queues (:mod:`umci.stack.gll`) and follow the
+static routes (:mod:`umci.stack.routing`); frames for the node itself go to
+``deliver``.
 
 No I/O: the caller says what arrived on which link (:meth:`NodeStack.receive`) and
 gives a ``transmit(link, packet)`` callback and a clock. The multi-hop simulator
@@ -70,6 +73,10 @@ class NodeStack:
         self.up: str | None = None if parent is None else parent[1]
         self.parent_address = None if parent is None else scenario.node(parent[0]).address
         self.up_queue = FlowQueues()
+        #: What one reply to the parent may carry (that link master's reply budget).
+        self.up_budget = (
+            0 if parent is None else plan.master(scenario.link(parent[1])).reply_bytes_max
+        )
         self.links = {
             link.name: MasteredLink(link.name, plan.master(link), plan.subtree(link))
             for link in scenario.links
@@ -84,6 +91,14 @@ class NodeStack:
             if slave != name
         }
         self.deliver: Deliver = lambda frame: None
+        #: While a packet's frames are queued: the links whose polls wait for the rest.
+        self._holding: set[str] | None = None
+        #: Links this node cuts through when answering its parent, and for how long.
+        self._fast = frozenset(plan.fast_links(name))
+        self._hold_s = plan.cut_through_s(name)
+        #: An answer to the parent held for fast links' exchanges: those still awaited.
+        self._awaited: set[str] | None = None
+        self._answer_timer: Cancellable | None = None
         #: Frames repaired from a single wrong bit.
         self.repaired = 0
         #: Replies that arrived after their poll's deadline.
@@ -103,14 +118,27 @@ class NodeStack:
     # --- what arrives ------------------------------------------------------------------
 
     def receive(self, link_name: str, packet: bytes) -> None:
-        """A packet (one transmission, maybe several frames, maybe damaged) arrived."""
+        """A packet (one transmission, maybe several frames, maybe damaged) arrived.
+
+        Its frames are all queued before any link below is polled, so that one poll
+        takes on every frame of the packet for the polled slave's subtree.
+        """
         frames, repaired = split_packet(packet, Framing.UMCI, repair=self.repair)
         self.repaired += repaired
         link = self.links.get(link_name)
-        if link is not None:
-            self._reply(link, frames)
-        elif link_name == self.up:
-            self._polled(frames)
+        polled = False
+        self._holding = set()
+        try:
+            if link is not None:
+                self._reply(link, frames)
+            elif link_name == self.up:
+                polled = self._polled(frames)
+        finally:
+            held, self._holding = self._holding, None
+        for name in held:
+            self._poll(self.links[name])
+        if polled:
+            self._answer_parent(held & self._fast)
 
     def _reply(self, link: MasteredLink, frames: list[Frame]) -> None:
         """On a link this node masters, only the polled slave talks: this is its reply.
@@ -128,9 +156,17 @@ class NodeStack:
         idle = link.poll_bare and not any(f.payload for f in frames)
         link.master.heard(self.clock.now, idle=idle)
         self._poll(link)
+        done = link.master.awaiting is None and not link.queue.has()
+        if self._awaited is not None and done:
+            self._awaited.discard(link.name)
+            if not self._awaited:
+                self._answer_now()
 
-    def _polled(self, frames: list[Frame]) -> None:
-        """On the upstream link: answer a poll for this node or its subtree."""
+    def _polled(self, frames: list[Frame]) -> bool:
+        """On the upstream link: route what a poll brought; whether it polled this node
+        (a frame for it or its subtree)."""
+        if self._awaited is not None:
+            self._answer_now()  # a poll before the held answer went: it goes first
         polled = False
         for frame in frames:
             if frame.dst == BROADCAST_ADDRESS:
@@ -139,11 +175,30 @@ class NodeStack:
                 polled = True
                 if frame.payload:
                     self._route(frame, self.up)
-        if polled and self.up is not None and self.parent_address is not None:
-            raw = self.up_queue.pop()
-            if raw is None:
-                raw = encode_frame(Frame(b"", self.address, self.parent_address))
-            self.transmit(self.up, raw)
+        return polled
+
+    def _answer_parent(self, fast: set[str]) -> None:
+        """Answer the parent's poll now, or, when the poll sent frames down fast links
+        (cut-through, :meth:`~umci.stack.plan.Plan.cut_through_s`), once their exchanges
+        are over, so that the answers they bring go up in this reply, or when the hold
+        the parent allows for it ends."""
+        if not fast:
+            self._answer_now()
+            return
+        self._awaited = set(fast)
+        self._answer_timer = self.clock.after(self._hold_s, self._answer_now)
+
+    def _answer_now(self) -> None:
+        self._awaited = None
+        if self._answer_timer is not None:
+            self._answer_timer.cancel()
+            self._answer_timer = None
+        if self.up is None or self.parent_address is None:
+            return
+        reply = self.up_queue.pop_fitting(self.up_budget)
+        if not reply:
+            reply = [encode_frame(Frame(b"", self.address, self.parent_address))]
+        self.transmit(self.up, b"".join(reply))
 
     # --- the MAC ---------------------------------------------------------------------
 
@@ -157,7 +212,7 @@ class NodeStack:
             link.timer = None
         slave: int | None
         if link.queue.has({BROADCAST_ADDRESS}):
-            raw = link.queue.pop({BROADCAST_ADDRESS})
+            flows: frozenset[int] = frozenset({BROADCAST_ADDRESS})
             slave = BROADCAST_ADDRESS
         else:
             has = [s for s in master.slaves if link.queue.has(link.subtree[s])]
@@ -166,10 +221,10 @@ class NodeStack:
                 wake = max(master.next_idle_time(), now + 1e-4)
                 link.timer = self.clock.at(wake, lambda: self._poll(link))
                 return
-            raw = link.queue.pop(link.subtree[slave])
-        link.poll_bare = raw is None
-        if raw is None:
-            raw = encode_frame(Frame(b"", self.address, slave))
+            flows = link.subtree[slave]
+        frames = link.queue.pop_fitting(master.poll_bytes_max, flows)
+        link.poll_bare = not frames
+        raw = b"".join(frames) if frames else encode_frame(Frame(b"", self.address, slave))
         self.transmit(link.name, raw)
         deadline = master.polled(slave, now, len(raw))
         link.timer = self.clock.at(deadline, lambda: self._expire(link))
@@ -181,26 +236,37 @@ class NodeStack:
 
     def slave_restarted(self, address: int) -> None:
         """A slave's process started again: a poll it is awaited on most likely reached
-        nobody. Wait no longer than a typical exchange for its reply (one a new process
-        may still send), not the worst case, which on an acoustic link is seconds."""
-        now = self.clock.now
+        nobody. Wait for its reply (one the new process may still send) no longer than
+        a typical exchange from the poll, not the worst case, which on an acoustic link
+        is seconds; a poll older than that is given up at once."""
         for link in self.links.values():
-            master = link.master
-            if master.awaiting != address:
-                continue
-            typical = exchange_s(
-                master.model,
-                0,
-                master.reply_bytes_max,
-                self._distance.get(address, master.distance_m),
-                worst=False,
-                io_latency_s=master.io_latency_s,
-            )
-            if now + typical < master.deadline:
-                master.deadline = now + typical
-                if link.timer is not None:
-                    link.timer.cancel()
-                link.timer = self.clock.at(master.deadline, partial(self._expire, link))
+            if link.master.awaiting == address:
+                self._give_up_soon(link)
+
+    def medium_restarted(self) -> None:
+        """The simulated water (the channel service) is back: what was on it is gone,
+        so every awaited poll is given up as for a restarted slave."""
+        for link in self.links.values():
+            if link.master.awaiting is not None:
+                self._give_up_soon(link)
+
+    def _give_up_soon(self, link: MasteredLink) -> None:
+        master = link.master
+        assert master.awaiting is not None
+        typical = exchange_s(
+            master.model,
+            0,
+            master.reply_bytes_max,
+            self._distance.get(master.awaiting, master.distance_m),
+            worst=False,
+            io_latency_s=master.io_latency_s,
+        )
+        give_up = max(self.clock.now, master.polled_at + typical)
+        if give_up < master.deadline:
+            master.deadline = give_up
+            if link.timer is not None:
+                link.timer.cancel()
+            link.timer = self.clock.at(give_up, partial(self._expire, link))
 
     # --- routing ---------------------------------------------------------------------
 
@@ -224,7 +290,10 @@ class NodeStack:
             link.queue.supersede(frame.dst, raw)
         else:
             link.queue.push(frame.dst, raw)
-        self._poll(link)
+        if self._holding is None:
+            self._poll(link)
+        else:
+            self._holding.add(link.name)
 
     @property
     def dropped(self) -> int:

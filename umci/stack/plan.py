@@ -22,11 +22,16 @@ from umci.stack.rov_pdu import HEADER_SIZE as ROV_HEADER
 #: The trunk of a multi-hop run, where the path's smallest MTU allows it: about the
 #: S100's one-link trunk, so an RF hop's slot stays near half a second.
 MULTIHOP_TRUNK = 80
+#: A relay cuts through a link it masters (waits for its exchanges before answering its
+#: parent) when that link's worst exchange is at most this share of its upstream one.
+CUT_THROUGH_SHARE = 0.1
 #: An overdue reply: the operator polls again after this many typical status intervals.
 OVERDUE_FACTOR = 2.0
-#: A ROV counts its link as lost after this many typical status intervals of silence
-#: (and never sooner than the one-link 5 s).
-HEARTBEAT_FACTOR = 3.0
+#: A ROV counts its link as lost after this many typical status intervals of silence:
+#: one lost PDU or reply costs the operator's patience (OVERDUE_FACTOR) and then the
+#: resent PDU's interval, and one more is margin (never sooner than the one-link 5 s,
+#: nor than one lost exchange can cost).
+HEARTBEAT_FACTOR = OVERDUE_FACTOR + 2
 #: An order may wait this many typical status intervals to be accepted (a few lost
 #: exchanges in a row), and never less than the one-link 30 s.
 ACCEPT_INTERVALS = 8
@@ -78,18 +83,61 @@ class Plan:
         return out
 
     def master(self, link: Link) -> Master:
-        """The TDMA master of ``link``: its slaves in turn, replies up to the largest trunk."""
+        """The TDMA master of ``link``: its slaves in turn, each exchange with room for a
+        frame of every node below the slave (see :mod:`umci.stack.mac`), within what the
+        modem's TX FIFO takes in one transmission, and time for a slave that cuts
+        through (:meth:`cut_through_s`) to hold its reply."""
+        base = self._base_master(link)
+        base.hold_s = max(
+            (self.cut_through_s(n) for n in link.nodes if n != link.master), default=0.0
+        )
+        return base
+
+    def _base_master(self, link: Link) -> Master:
         slaves = [n for n in link.nodes if n != link.master]
-        trunk = max((self.trunk[s] for s in slaves if s in self.trunk), default=MULTIHOP_TRUNK)
         model = self.models[link.name]
+        room = model.tx_fifo_bytes - model.terminator_bytes
+        poll = reply = frame = 0
+        for below in self.subtree(link).values():
+            trunk = self._largest_trunk(below)
+            frame = max(frame, self.profile.rov_frame_max(trunk))
+            poll = max(poll, len(below) * self.profile.operator_frame_max())
+            reply = max(reply, len(below) * self.profile.rov_frame_max(trunk))
         return Master(
             link.name,
             model,
             slaves=[self.scenario.node(s).address for s in slaves],
-            reply_bytes_max=self.profile.rov_frame_max(trunk),
+            reply_bytes_max=max(frame, min(reply, room)),
             distance_m=model.effective_max_range_m,
             io_latency_s=self.io_latency_s,
+            poll_bytes_max=min(poll, room),
         )
+
+    def fast_links(self, name: str) -> list[str]:
+        """The links ``name`` masters whose worst exchange is at most CUT_THROUGH_SHARE of
+        its own upstream one (an optical link below an RF one)."""
+        parent = self.scenario.parent(name)
+        if parent is None:
+            return []
+        up = self._base_master(self.scenario.link(parent[1]))
+        up_slot = up.slot_s(up.poll_bytes_max)
+        return [
+            link.name
+            for link in self.scenario.links
+            if link.master == name and self._slot(link) <= CUT_THROUGH_SHARE * up_slot
+        ]
+
+    def cut_through_s(self, name: str) -> float:
+        """How long ``name`` may hold its answer to its parent's poll while the frames
+        that poll brought go down its fast links and their answers come back, so that
+        one reply takes them up: two worst exchanges of its slowest fast link (one may
+        be under way when the frames arrive), or 0 with none."""
+        slots = [self._slot(self.scenario.link(link)) for link in self.fast_links(name)]
+        return 2 * max(slots, default=0.0)
+
+    def _slot(self, link: Link) -> float:
+        master = self.master(link)
+        return master.slot_s(master.poll_bytes_max)
 
     def hops(self, name: str) -> list[Hop]:
         """The path from the operator to ``name``, where the scenario places the nodes."""
@@ -103,42 +151,65 @@ class Plan:
             hops.append(Hop(parent[1], self.scenario.node(child).address, distance))
         return hops
 
-    def _share(self, hop: Hop) -> int:
-        link = self.scenario.link(hop.link)
-        return len(self.subtree(link)[hop.slave])
+    def _largest_trunk(self, addresses: frozenset[int]) -> int:
+        """The largest trunk of the ROVs at ``addresses``."""
+        return max(self.trunk[n.name] for n in self.scenario.rovs if n.address in addresses)
 
     def status_bound_s(self, name: str) -> float:
         """The longest the MAC lets a status interval of ``name`` be, with no loss.
 
         On each hop of the path (link L, slave c toward ``name``), the operator's PDU
         waits behind at most one frame of every other node of c's subtree (the
-        operator has one PDU in flight per ROV) and so for at most that many of c's
-        polls, each at most a round of L apart; the reply waits as long going up.
+        operator has one PDU in flight per ROV): at most as many polls of c as it takes
+        to carry a frame of each, each poll at most a round of L apart; the reply waits
+        likewise going up.
         """
-        poll_max = self.profile.operator_frame_max()
+        operator_frame = self.profile.operator_frame_max()
         total = 0.0
         for hop in self.hops(name):
             master = self.master(self.scenario.link(hop.link))
-            total += 2 * self._share(hop) * master.round_s(poll_max, hop.distance_m)
+            below = self.subtree(self.scenario.link(hop.link))[hop.slave]
+            share = len(below)
+            reply_frame = self.profile.rov_frame_max(self._largest_trunk(below))
+            polls = _polls(share, master.poll_bytes_max, operator_frame) + _polls(
+                share, master.reply_bytes_max, reply_frame
+            )
+            poll_max = max(master.poll_bytes_max, operator_frame)
+            total += polls * master.round_s(poll_max, hop.distance_m)
         return total
 
     def typical_interval_s(self, name: str) -> float:
-        """How often ``name``'s status comes in the usual case: on each hop of its path,
-        one typical exchange (no jitter, the scenario's distances) per node of the
-        subtree it serves, or the idle poll interval if longer."""
-        poll = self.profile.operator_frame_max()
-        reply = self.profile.rov_frame_max(self.trunk[name])
-        total = 0.0
+        """How often ``name``'s status comes in the usual case, with no jitter.
+
+        The operator's PDU and the answer to it cross each hop in the polls of the
+        slave toward ``name``: one round of the link for the hop to ``name`` itself
+        (it answers before its reply is packed), two for a hop above it (the answer
+        goes up in the poll after the one that took the PDU down). The slowest hop
+        sets the pace, as the others' exchanges fit in its waits. A slave's exchange
+        carries its own frame every time and every other one of its subtree's (each
+        ROV's PDU and answer alternate), so a frame and half of the rest each way.
+        """
+        slowest = IDLE_POLL_S
         for hop in self.hops(name):
-            typical = exchange_s(
-                self.models[hop.link],
-                poll,
-                reply,
-                hop.distance_m,
+            link = self.scenario.link(hop.link)
+            rounds = 1 if hop.slave == self.scenario.node(name).address else 2
+            slowest = max(slowest, rounds * self._typical_round_s(link, hop.distance_m))
+        return slowest
+
+    def _typical_round_s(self, link: Link, distance_m: float) -> float:
+        """One typical exchange with each slave of ``link`` in turn."""
+        total = 0.0
+        for below in self.subtree(link).values():
+            frames = 1 + (len(below) - 1) / 2
+            trunk = self._largest_trunk(below)
+            total += exchange_s(
+                self.models[link.name],
+                round(frames * self.profile.operator_frame_max()),
+                round(frames * self.profile.rov_frame_max(trunk)),
+                distance_m,
                 worst=False,
                 io_latency_s=self.io_latency_s,
             )
-            total += max(self._share(hop) * typical, IDLE_POLL_S)
         return total
 
     def overdue_s(self, name: str) -> float:
@@ -146,8 +217,17 @@ class Plan:
         return OVERDUE_FACTOR * self.typical_interval_s(name)
 
     def heartbeat_timeout_s(self, name: str) -> float:
-        """How long ``name`` may go without an operator PDU before it counts the link lost."""
-        return max(RecoveryParams().timeout_s, HEARTBEAT_FACTOR * self.typical_interval_s(name))
+        """How long ``name`` may go without an operator PDU before it counts the link lost.
+
+        HEARTBEAT_FACTOR typical intervals, but never less than what one frame lost on the path
+        costs: a master on it waiting out its worst-case exchange (at the link's range;
+        seconds on an acoustic link, longer than a few typical intervals once each
+        exchange serves a whole subtree), then the usual interval.
+        """
+        typical = self.typical_interval_s(name)
+        masters = [self.master(self.scenario.link(hop.link)) for hop in self.hops(name)]
+        one_loss = typical + max(m.slot_s(m.poll_bytes_max) for m in masters)
+        return max(RecoveryParams().timeout_s, HEARTBEAT_FACTOR * typical, one_loss)
 
     def accept_timeout_s(self, name: str, one_link: float) -> float:
         """How long an order to ``name`` may wait to be accepted."""
@@ -157,3 +237,9 @@ class Plan:
 def _position(scenario: Scenario, name: str) -> Position:
     pose = scenario.node(name).pose
     return Position(pose.north_m, pose.east_m, pose.down_m)
+
+
+def _polls(share: int, budget: int, frame_bytes: int) -> int:
+    """Polls it takes to carry a frame of each of ``share`` nodes, ``budget`` bytes each."""
+    per_poll = max(1, budget // frame_bytes)
+    return -(-share // per_poll)

@@ -122,14 +122,15 @@ def test_a_poll_carries_a_frame_for_every_node_below_and_a_reply_all_that_waits(
         stacks[name] = NodeStack(plan, name, clock, lambda link, raw, name=name: packets.append(
             (name, link, raw)))  # fmt: skip
     rovs = [r.address for r in scenario.rovs]
+    stacks["relay"].start()  # bare polls on rf1
     stacks["operator"].start()  # a bare poll of the relay
     stacks["relay"].send(Frame(b"own", 1, 0))  # the relay's own reply, and its children's
     for address in rovs[1:]:
         stacks["relay"].up_queue.push(address, encode_frame(Frame(bytes(90), address, 0)))
     for address in rovs:  # the operator's next PDUs wait for the reply
         stacks["operator"].send(Frame(bytes([address]) * 10, 0, address))
-    assert len(packets) == 1
-    stacks["relay"].receive("ac0", packets[0][2])
+    (first_poll,) = [raw for n, lk, raw in packets if n == "operator"]
+    stacks["relay"].receive("ac0", first_poll)
     node, link, reply = packets[-1]
     assert (node, link) == ("relay", "ac0")
     assert len(reply) <= plan.master(scenario.link("ac0")).reply_bytes_max
@@ -138,10 +139,13 @@ def test_a_poll_carries_a_frame_for_every_node_below_and_a_reply_all_that_waits(
     node, link, poll = packets[-1]
     assert (node, link) == ("operator", "ac0")
     assert sorted(f.dst for f in split_packet(poll)[0]) == rovs
+    # The PDUs go on down rf1, those for each slave's subtree in one poll (each slave
+    # answers the bare poll it got at the start first).
     stacks["relay"].receive("ac0", poll)
-    # The PDUs go on down rf1, those for each slave's subtree in one poll.
+    for slave in (2, 4):
+        stacks["relay"].receive("rf1", encode_frame(Frame(b"", slave, 1)))
     down = [split_packet(raw)[0] for n, lk, raw in packets if (n, lk) == ("relay", "rf1")]
-    assert {f.dst for f in down[-1]} in ({2, 3}, {4, 5})
+    assert [{f.dst for f in frames} for frames in down[-2:]] in ([{2, 3}, {4, 5}], [{4, 5}, {2, 3}])
 
 
 def test_a_full_flow_waits_for_the_next_transmission() -> None:
@@ -185,6 +189,7 @@ def _iv1_and_iv2(answer: bool) -> tuple[Scheduler, NodeStack, list[tuple[float, 
 
     for name in ("iv1", "iv2"):
         stacks[name] = NodeStack(plan, name, clock, partial(transmit, name))
+        stacks[name].start()
     stacks["iv1"].deliver = lambda frame: stacks["iv1"].send(Frame(b"iv1 answer", 2, 0))
     stacks["iv2"].deliver = lambda frame: stacks["iv2"].send(Frame(b"iv2 answer", 3, 0))
     return clock, stacks["iv1"], up

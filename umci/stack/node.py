@@ -93,6 +93,7 @@ class NodeStack:
         self.deliver: Deliver = lambda frame: None
         #: While a packet's frames are queued: the links whose polls wait for the rest.
         self._holding: set[str] | None = None
+        self._started = False
         #: Links this node cuts through when answering its parent, and for how long.
         self._fast = frozenset(plan.fast_links(name))
         self._hold_s = plan.cut_through_s(name)
@@ -105,7 +106,9 @@ class NodeStack:
         self.late_replies = 0
 
     def start(self) -> None:
-        """Start polling the links this node masters."""
+        """Start polling the links this node masters: the first polls carry what was
+        sent before (the operator's first PDU to every ROV, not only the first's)."""
+        self._started = True
         for link in self.links.values():
             self._poll(link)
 
@@ -203,9 +206,9 @@ class NodeStack:
     # --- the MAC ---------------------------------------------------------------------
 
     def _poll(self, link: MasteredLink) -> None:
-        """Start the link's next exchange if its master is free."""
+        """Start the link's next exchange if its master is free (and the stack started)."""
         master, now = link.master, self.clock.now
-        if master.awaiting is not None:
+        if master.awaiting is not None or not self._started:
             return
         if link.timer is not None:
             link.timer.cancel()
@@ -290,10 +293,10 @@ class NodeStack:
             link.queue.supersede(frame.dst, raw)
         else:
             link.queue.push(frame.dst, raw)
-        if self._holding is None:
-            self._poll(link)
-        else:
+        if self._holding is not None:
             self._holding.add(link.name)
+        else:
+            self._poll(link)
 
     @property
     def dropped(self) -> int:

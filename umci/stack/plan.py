@@ -10,7 +10,7 @@ and the ROVs' heartbeat timeouts follow.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from umci.config import Link, ModemModel, Scenario
 from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
@@ -87,11 +87,8 @@ class Plan:
         frame of every node below the slave (see :mod:`umci.stack.mac`), within what the
         modem's TX FIFO takes in one transmission, and time for a slave that cuts
         through (:meth:`cut_through_s`) to hold its reply."""
-        base = self._base_master(link)
-        base.hold_s = max(
-            (self.cut_through_s(n) for n in link.nodes if n != link.master), default=0.0
-        )
-        return base
+        hold = max((self.cut_through_s(n) for n in link.nodes if n != link.master), default=0.0)
+        return replace(self._base_master(link), hold_s=hold)
 
     def _base_master(self, link: Link) -> Master:
         slaves = [n for n in link.nodes if n != link.master]

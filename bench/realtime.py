@@ -16,12 +16,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from processes import free_port
 
 from umci import config, keys
 from umci.runtime import messages
@@ -32,12 +33,6 @@ SCENARIO = Path(__file__).resolve().parents[1] / "deploy" / "merbots.yaml"
 FIGURES = ("throughput_bps", "delay_ms_mean", "jitter_ms", "iat_ms_mean", "iat_ms_std")
 DIRECTIONS = ("operator->bluerov", "bluerov->operator")
 ROV = 1
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def command(session: Any, name: keys.Command, payload: dict[str, Any]) -> None:

@@ -23,40 +23,19 @@ import argparse
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 import zenoh
+from processes import free_port, pids_with
 
 from umci import config, keys
 from umci.stack.frame import split_packet
 
 SWARM = "twinbot"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def pids_with(*words: str) -> list[int]:
-    """Processes whose command line holds every one of ``words``."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                line = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            except OSError:
-                continue
-            if all(word in line for word in words):
-                found.append(int(entry.name))
-    return found
 
 
 class Statuses:

@@ -21,6 +21,8 @@ import threading
 import time
 from pathlib import Path
 
+from processes import free_port
+
 from umci import keys
 from umci.runtime import messages
 from umci.runtime.swarm import cpu_seconds
@@ -38,14 +40,6 @@ nodes:
 links:
   - {name: l0, modem: ideal, master: operator, nodes: [operator, rov1]}
 """
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def main() -> None:

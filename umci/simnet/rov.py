@@ -220,17 +220,32 @@ class SimRov:
             self._timer = self.scheduler.at(due, self._on_timer)
 
     def _on_timer(self) -> None:
-        self.send(self.session.handle_timer(self.scheduler.now))
-        self._handle_events()
-        self._timer = self.scheduler.at(
-            max(self.session.next_timer(), self.scheduler.now + 1e-3), self._on_timer
-        )
+        # The next timer is set whatever this one raises: a lost timer would silence
+        # the ROV's heartbeat, hold and bursts for good.
+        try:
+            self.send(self.session.handle_timer(self.scheduler.now))
+            self._handle_events()
+        except Exception as exc:
+            self.scheduler.fault("rov timer", exc)
+        finally:
+            self._timer = self.scheduler.at(
+                max(self.session.next_timer(), self.scheduler.now + 1e-3), self._on_timer
+            )
 
     @property
     def goto_running(self) -> bool:
         return self.goto is not None
 
     def _step(self) -> None:
+        """One vehicle step; the next one is due whatever this one raises."""
+        try:
+            self._advance()
+        except Exception as exc:
+            self.scheduler.fault("rov step", exc)
+        finally:
+            self.scheduler.after(VEHICLE_STEP_S, self._step)
+
+    def _advance(self) -> None:
         now = self.scheduler.now
         if self.model is not None:
             self.model.step(VEHICLE_STEP_S)
@@ -245,7 +260,6 @@ class SimRov:
             # the first poll often does) is answered with a trunk, as in virtual time.
             if self.session.wants_image:
                 self._offer_image()
-            self.scheduler.after(VEHICLE_STEP_S, self._step)
             return
         self.session.update_vehicle(
             now,
@@ -259,7 +273,6 @@ class SimRov:
         self._handle_events()
         if self.session.wants_image:
             self._offer_image()
-        self.scheduler.after(VEHICLE_STEP_S, self._step)
 
     def _handle_events(self) -> None:
         for event in self.session.pop_events():

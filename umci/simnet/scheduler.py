@@ -5,14 +5,28 @@ vehicles schedule callbacks at virtual times and the scheduler runs them in time
 order, jumping the clock from one event to the next, so an hour of a slow acoustic
 link takes seconds. Events at the same time run in the order they were scheduled,
 which (with seeded random numbers) makes a run reproducible byte for byte.
+
+A fault (an exception a driver of the stack caught, :meth:`Scheduler.fault`, or one
+that an event raised) is counted in :attr:`Scheduler.faults` and, by default
+(``strict``), raised out of :meth:`Scheduler.run`: virtual time serves tests and
+measurements, where a bug must fail what met it, not hide in a log. The drivers
+reschedule their next cycle or slot before it leaves them, so a test that catches
+it can run on and see that the link kept going. ``strict=False`` gives real time's
+behaviour (count, log and go on: :class:`umci.runtime.clock.RealTimeClock`), for a
+test of what a robot's process does when something raises.
 """
 
 from __future__ import annotations
 
 import heapq
 import itertools
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
+from umci.stack.clock import Faults
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(order=True)
@@ -40,8 +54,10 @@ class Timer:
 class Scheduler:
     """Runs callbacks in virtual-time order."""
 
-    def __init__(self, start: float = 0.0):
+    def __init__(self, start: float = 0.0, *, strict: bool = True):
         self.now = start
+        self.strict = strict
+        self.faults = Faults(log)
         self._heap: list[_Entry] = []
         self._seq = itertools.count()
         self.events_run = 0
@@ -56,6 +72,14 @@ class Scheduler:
         """Run ``action`` ``delay`` seconds from now."""
         return self.at(self.now + delay, action)
 
+    def fault(self, where: str, exc: Exception) -> None:
+        """A driver caught ``exc``: count it and raise it again if strict (the test sees
+        its traceback then, so it is not logged too), else count and log it."""
+        if self.strict:
+            self.faults.count(where)
+            raise exc
+        self.faults.record(where, exc, self.now)
+
     def run(self, until: float) -> None:
         """Run every event up to and including ``until``; the clock ends at ``until``."""
         heap = self._heap
@@ -65,5 +89,10 @@ class Scheduler:
                 continue
             self.now = entry.time
             self.events_run += 1
-            entry.action()
+            try:
+                entry.action()
+            except Exception as exc:
+                if self.strict:
+                    raise  # counted already if a driver reported it
+                self.faults.record("event", exc, self.now)
         self.now = max(self.now, until)

@@ -7,6 +7,12 @@ the reply fits) it sends the next ROV in turn its next PDU, and each ROV answers
 when its session says (pipelined in the default profile). Both ends take their
 session parameters from the profile and the modem model here, so the virtual-time
 world (:mod:`umci.simnet.world`) and the real-time agents run the same cycle.
+
+The cycle is the link's heartbeat, so nothing may stop it: whatever a cycle's work
+raises (a session, the modem's ``transmit``, the agent's ``events``) is reported to
+the clock (:meth:`umci.stack.clock.Clock.fault`) and the next cycle is scheduled in a
+``finally``; a packet whose handling raises costs that packet's frames, never the
+next ones.
 """
 
 from __future__ import annotations
@@ -122,6 +128,15 @@ class OperatorCycle:
         self.clock.after(self.link.cycle_s, self._cycle)
 
     def _cycle(self) -> None:
+        try:
+            self._poll_next()
+        except Exception as exc:
+            self.clock.fault("operator cycle", exc)
+        finally:
+            self.clock.after(self.link.cycle_s, self._cycle)
+
+    def _poll_next(self) -> None:
+        """The next ROV in turn gets its session's next PDU."""
         name = self._order[self._turn % len(self._order)]
         self._turn += 1
         session = self.sessions[name]
@@ -129,7 +144,6 @@ class OperatorCycle:
         if pdu is not None:
             self.transmit(self.link.frame(pdu, OPERATOR_ADDRESS, self.addresses[name]))
         self.events(name, session.pop_events())
-        self.clock.after(self.link.cycle_s, self._cycle)
 
     def receive(self, packet: bytes, sender: str | None = None) -> None:
         """A packet the operator's modem heard. Its frames name their sender; the paper
@@ -141,5 +155,8 @@ class OperatorCycle:
             name = name or sender or (self._order[0] if len(self._order) == 1 else None)
             if name is None:
                 continue
-            self.sessions[name].receive(frame.payload, self.clock.now)
-            self.events(name, self.sessions[name].pop_events())
+            try:
+                self.sessions[name].receive(frame.payload, self.clock.now)
+                self.events(name, self.sessions[name].pop_events())
+            except Exception as exc:
+                self.clock.fault("operator receive", exc)

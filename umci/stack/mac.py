@@ -158,6 +158,11 @@ class Master:
         self.awaiting = None
         return True
 
+    def give_up(self) -> None:
+        """Await no reply any more (the node lost the slot that awaited it to a fault);
+        a reply that still comes is late."""
+        self.awaiting = None
+
     def next_idle_time(self) -> float:
         """When the first idle slave may be polled again."""
         return min((self._idle_until.get(s, 0.0) for s in self.slaves), default=0.0)

@@ -15,6 +15,12 @@ No I/O: the caller says what arrived on which link (:meth:`NodeStack.receive`) a
 gives a ``transmit(link, packet)`` callback and a clock. The multi-hop simulator
 runs one stack per node on the virtual clock; ``umci node`` runs one on the wall
 clock, with Zenoh GPLI keys as its links.
+
+Nothing the callbacks raise stops the TDMA. An exception from ``transmit`` costs that
+transmission (a poll counts as sent and lost, so its deadline still comes), one from
+``deliver`` costs that frame; both are reported to the clock
+(:meth:`umci.stack.clock.Clock.fault`). A slot's timer callback that raises all the
+same (a bug of the stack) costs that slot: the link is given its next one.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from umci.config import Scenario
 from umci.stack.clock import Cancellable, Clock
 from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
 from umci.stack.gll import FlowQueues
-from umci.stack.mac import Master, exchange_s
+from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
 from umci.stack.plan import Plan
 from umci.stack.routing import Hop
 
@@ -189,7 +195,15 @@ class NodeStack:
             self._answer_now()
             return
         self._awaited = set(fast)
-        self._answer_timer = self.clock.after(self._hold_s, self._answer_now)
+        self._answer_timer = self.clock.after(self._hold_s, self._held_answer)
+
+    def _held_answer(self) -> None:
+        """The cut-through hold ended: answer the parent (a fault costs the answer,
+        which the parent's deadline covers)."""
+        try:
+            self._answer_now()
+        except Exception as exc:
+            self.clock.fault("answer", exc)
 
     def _answer_now(self) -> None:
         self._awaited = None
@@ -201,7 +215,21 @@ class NodeStack:
         reply = self.up_queue.pop_fitting(self.up_budget)
         if not reply:
             reply = [encode_frame(Frame(b"", self.address, self.parent_address))]
-        self.transmit(self.up, b"".join(reply))
+        self._transmit(self.up, b"".join(reply))
+
+    def _transmit(self, link: str, packet: bytes) -> None:
+        """Hand ``packet`` to the modem; what ``transmit`` raises loses the packet only."""
+        try:
+            self.transmit(link, packet)
+        except Exception as exc:
+            self.clock.fault(f"transmit on {link}", exc)
+
+    def _deliver(self, frame: Frame) -> None:
+        """Hand ``frame`` to this node; what ``deliver`` raises loses the frame only."""
+        try:
+            self.deliver(frame)
+        except Exception as exc:
+            self.clock.fault("deliver", exc)
 
     # --- the MAC ---------------------------------------------------------------------
 
@@ -222,20 +250,37 @@ class NodeStack:
             slave = master.next_slave(now, has)
             if slave is None:
                 wake = max(master.next_idle_time(), now + 1e-4)
-                link.timer = self.clock.at(wake, lambda: self._poll(link))
+                link.timer = self.clock.at(wake, partial(self._slot, link, self._poll))
                 return
             flows = link.subtree[slave]
         frames = link.queue.pop_fitting(master.poll_bytes_max, flows)
         link.poll_bare = not frames
         raw = b"".join(frames) if frames else encode_frame(Frame(b"", self.address, slave))
-        self.transmit(link.name, raw)
+        self._transmit(link.name, raw)
         deadline = master.polled(slave, now, len(raw))
-        link.timer = self.clock.at(deadline, lambda: self._expire(link))
+        link.timer = self.clock.at(deadline, partial(self._slot, link, self._expire))
 
     def _expire(self, link: MasteredLink) -> None:
         link.timer = None
         if link.master.expire(self.clock.now):
             self._poll(link)
+
+    def _slot(self, link: MasteredLink, action: Callable[[MasteredLink], None]) -> None:
+        """Run a timer callback of ``link``'s TDMA (a poll, a deadline).
+
+        A fault in it costs that slot, never the link's polling: when it left the link
+        with no timer to come, whatever the slot awaited is given up and the next
+        slot comes an idle poll's wait later. That is scheduled before the fault is
+        reported, since a strict clock raises it again.
+        """
+        try:
+            action(link)
+        except Exception as exc:
+            timer = link.timer
+            if timer is None or timer.time <= self.clock.now:
+                link.master.give_up()
+                link.timer = self.clock.after(IDLE_POLL_S, partial(self._slot, link, self._poll))
+            self.clock.fault(f"slot on {link.name}", exc)
 
     def slave_restarted(self, address: int) -> None:
         """A slave's process started again: a poll it is awaited on most likely reached
@@ -269,7 +314,7 @@ class NodeStack:
             master.deadline = give_up
             if link.timer is not None:
                 link.timer.cancel()
-            link.timer = self.clock.at(give_up, partial(self._expire, link))
+            link.timer = self.clock.at(give_up, partial(self._slot, link, self._expire))
 
     # --- routing ---------------------------------------------------------------------
 
@@ -277,7 +322,7 @@ class NodeStack:
         assert frame.dst is not None  # umci frames always carry addresses
         route = self.routing.route(frame.dst, arrived_on)
         if route.deliver:
-            self.deliver(frame)
+            self._deliver(frame)
         for hop in route.forward:
             self._queue(hop, frame, supersede=supersede)
 

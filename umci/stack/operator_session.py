@@ -13,6 +13,13 @@ acceptance, or no completion, within its timeout: the original could wait foreve
 One high-level order is in flight at a time; while it is, the PDU carries it (until
 accepted) or NoOrder (until done) instead of the sticks, as in the original.
 
+Nothing a client hands in can stop the session: :meth:`OperatorSession.submit` refuses
+(:class:`OrderRejected`, with the reason) an order the wire cannot carry and an order
+beyond the queue's bound (:attr:`OperatorParams.max_queued`), and an order that
+still fails to encode when its PDU is built fails, with the reason in its
+:class:`OrderUpdate`, while the PDU goes out without it. Undecodable ROV PDUs are
+counted (:attr:`OperatorSession.undecodable`) and dropped.
+
 In bulk-image mode (:meth:`OperatorSession.set_bulk`) every PDU without a client's
 order asks for an :class:`~umci.stack.orders.ImageBurst` of the trunks still
 missing, and the operator stays silent while the ROV sends them back to back: the
@@ -23,15 +30,29 @@ from __future__ import annotations
 
 import enum
 import itertools
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from umci.errors import DecodeError
+from umci.errors import DecodeError, EncodeError, UmciError
 from umci.stack.image import MAX_TRUNKS, Reassembly
 from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
-from umci.stack.orders import HoldChannel, ImageBurst, Move, NoOrder, Order, Sticks
+from umci.stack.orders import (
+    HoldChannel,
+    ImageBurst,
+    Move,
+    NoOrder,
+    Order,
+    OrderType,
+    Sticks,
+    encode_order,
+)
 from umci.stack.rov_pdu import RovPdu, decode_rov_pdu
 from umci.stack.status import RovStatus
+
+
+class OrderRejected(UmciError):  # noqa: N818 (the name clients catch; "Error" adds nothing)
+    """An order the session will not queue; the message says why (for the client)."""
 
 
 class OrderState(str, enum.Enum):
@@ -138,6 +159,14 @@ class OperatorParams:
     burst_group: int = 1
     #: Send Sticks instead of a Move that changes neither flight mode nor arming.
     compact_sticks: bool = False
+    #: Orders that may wait behind the one in flight. Orders run one at a time, each
+    #: for at least an exchange and often minutes (a GoTo leg): sixteen are more work
+    #: than an operator plans ahead, and a client that queues more is broken or
+    #: hostile, and would otherwise grow the queue without bound.
+    max_queued: int = 16
+    #: Finished tickets kept for clients to look up (cancel, state); older ones are
+    #: forgotten, so that a long run's tickets do not grow without bound.
+    finished_kept: int = 256
 
 
 class OperatorSession:
@@ -149,8 +178,13 @@ class OperatorSession:
         self.status: RovStatus | None = None
         self.tickets: dict[int, Ticket] = {}
         self.pdus_sent = 0
+        #: ROV PDUs that did not decode (dropped).
+        self.undecodable = 0
+        #: Orders failed because they did not encode when their PDU was built.
+        self.unencodable = 0
         self._ids = itertools.count(1)
         self._queue: list[Ticket] = []
+        self._finished: deque[int] = deque()
         self._current: Ticket | None = None
         self._events: list[OperatorEvent] = []
         self._eisn = 0
@@ -174,7 +208,14 @@ class OperatorSession:
     # --- commands from clients ----------------------------------------------------
 
     def set_move(self, move: Move) -> None:
-        """The latest teleoperation order, sent whenever no high-level order is in flight."""
+        """The latest teleoperation order, sent whenever no high-level order is in flight.
+
+        Raises :class:`OrderRejected` (the previous one stays) when the wire cannot
+        carry it: it goes in every PDU, so one bad Move would stop them all.
+        """
+        refused = _encoding_error(move)
+        if refused is not None:
+            raise OrderRejected(f"move: {refused}")
         self.move = move
 
     def set_bulk(self, on: bool) -> None:
@@ -182,11 +223,24 @@ class OperatorSession:
         self.bulk = on
 
     def submit(self, order: Order, now: float) -> Ticket:
-        """Queue a high-level order; its progress comes out as :class:`OrderUpdate` events."""
+        """Queue a high-level order; its progress comes out as :class:`OrderUpdate` events.
+
+        Raises :class:`OrderRejected` (and queues nothing) when the wire cannot carry
+        the order (it is encoded once here, so that a value the validator let through
+        cannot reach the cycle) or when :attr:`OperatorParams.max_queued` orders wait.
+        """
         if isinstance(order, Move | Sticks | NoOrder | ImageBurst):
             raise ValueError(
                 "sticks are sent with set_move, NoOrder needs no ticket and bursts come "
                 "with set_bulk"
+            )
+        refused = _encoding_error(order)
+        if refused is not None:
+            raise OrderRejected(f"{_label(order)}: {refused}")
+        if len(self._queue) >= self.params.max_queued:
+            raise OrderRejected(
+                f"{_label(order)}: {len(self._queue)} orders already wait "
+                f"(at most {self.params.max_queued}); cancel one or wait"
             )
         ticket = Ticket(next(self._ids), order, OrderState.QUEUED, now, now)
         self.tickets[ticket.id] = ticket
@@ -217,19 +271,41 @@ class OperatorSession:
         return self._silent_until >= 0
 
     def next_pdu(self, now: float) -> bytes | None:
-        """The PDU for this cycle, or None while the ROV holds the channel or bursts."""
+        """The PDU for this cycle, or None while the ROV holds the channel or bursts.
+
+        A client's order that does not encode (:meth:`submit` checked it, but an
+        order object can change after, a list given as its ROI for one) fails, with
+        the encoder's message as the reason, and the PDU is built again without it:
+        the cycle goes on. A PDU of the session's own that does not encode is a bug,
+        and raises.
+        """
         self._check_timeouts(now)
         if self._silent_until >= 0:
             if now < self._silent_until:
                 return None
             self._end_silence(now)
-        pdu = self._build(now)
+        while True:
+            pdu = self._build(now)
+            ticket = self._current
+            try:
+                data = encode_operator_pdu(pdu)
+            except Exception as exc:
+                if ticket is None or ticket.internal or pdu.order is not ticket.order:
+                    raise
+                self.unencodable += 1
+                reason = f"does not encode: {_describe(exc)}"
+                self._finish(ticket, OrderState.FAILED, now, reason)
+                continue
+            break
+        if ticket is not None and ticket.state is OrderState.QUEUED:
+            self._emit(ticket, OrderState.SENT, now)
+        self._pp, self._answered = pdu.pp, False
         self.pdus_sent += 1
         if isinstance(pdu.order, ImageBurst):
             # Silent until the burst's first transmission is due (see _burst_heard).
             self._silent_until = now + self.params.burst_reply_s
             self._burst_seen = -1
-        return encode_operator_pdu(pdu)
+        return data
 
     def _burst_heard(self, pdu: RovPdu, now: float) -> None:
         """A PDU of the burst arrived: stay silent for the transmissions still to come.
@@ -255,10 +331,11 @@ class OperatorSession:
         self._silent_until = now + min(transmissions, 2) * self.params.burst_gap_s
 
     def receive(self, data: bytes, now: float) -> None:
-        """Handle one ROV PDU (bad bytes are counted out by the caller and ignored here)."""
+        """Handle one ROV PDU; bytes that do not decode are counted and dropped."""
         try:
             pdu = decode_rov_pdu(data)
         except DecodeError:
+            self.undecodable += 1
             return
         if pdu.status is not None:
             self._answered |= pdu.status.poll_echo == self._pp
@@ -291,9 +368,8 @@ class OperatorSession:
         if ticket.cancel_requested:
             return self._pdu(NoOrder(), eoid, clo=True)
         if ticket.oid is None:
-            ticket.oid = eoid
-            self._emit(ticket, OrderState.SENT, now)
-        order = ticket.order if ticket.state is OrderState.SENT else NoOrder()
+            ticket.oid = eoid  # it is SENT once its PDU encodes (next_pdu)
+        order = ticket.order if ticket.state is not OrderState.ACCEPTED else NoOrder()
         return self._pdu(order, ticket.oid)
 
     def _teleop(self) -> Move | Sticks:
@@ -310,9 +386,7 @@ class OperatorSession:
 
     def _pdu(self, order: Order, oid: int, *, clo: bool = False) -> OperatorPdu:
         """A PDU with this session's image flags (RIT asks for the lowest missing trunk)
-        and the next poll parity."""
-        self._pp = not self._pp
-        self._answered = False
+        and the next poll parity (the session takes it once the PDU encodes)."""
         return OperatorPdu(
             order=order,
             oid=oid,
@@ -320,7 +394,7 @@ class OperatorSession:
             eisn=self._eisn,
             ic=self._ic,
             rit=min(self._image.lowest_missing, 63),
-            pp=self._pp,
+            pp=not self._pp,
         )
 
     def _orders_from(self, status: RovStatus, now: float) -> None:
@@ -369,6 +443,10 @@ class OperatorSession:
         self._emit(ticket, state, now, reason)
         if self._current is ticket:
             self._current = None
+        if not ticket.internal:
+            self._finished.append(ticket.id)
+            while len(self._finished) > self.params.finished_kept:
+                self.tickets.pop(self._finished.popleft(), None)
         if isinstance(ticket.order, ImageBurst):
             # The burst is over (or never came): the operator may speak again.
             self.bursts += 1
@@ -460,3 +538,29 @@ class OperatorSession:
         ticket = self._current
         if ticket is not None and ticket.state is OrderState.ACCEPTED:
             self._finish(ticket, OrderState.DONE, now)
+
+
+def _label(order: Order) -> str:
+    """The order's name for a message (``image_settings``), whatever object it is."""
+    kind = getattr(order, "TYPE", None)
+    return kind.label if isinstance(kind, OrderType) else type(order).__name__
+
+
+def _describe(exc: Exception) -> str:
+    """An encoder's refusal for a client: EncodeError's message names the field; any
+    other exception (a value of a type the encoder did not expect) says its type."""
+    return str(exc) if isinstance(exc, EncodeError) else f"{type(exc).__name__}: {exc}"
+
+
+def _encoding_error(order: Order) -> str | None:
+    """Why ``order`` does not encode, or None if it does.
+
+    An order is a client's data: whatever its encoding raises (EncodeError for a value
+    out of range, TypeError for one of the wrong type) is a reason to refuse it, not
+    a fault of the session.
+    """
+    try:
+        encode_order(order)
+    except Exception as exc:
+        return _describe(exc)
+    return None

@@ -6,6 +6,11 @@ count), or when that answer is overdue (:meth:`umci.stack.plan.Plan.overdue_s`).
 ROV three hops away is so polled less often than one next to the operator, and
 none is starved. A session holding the channel silent (hold channel) is asked again
 shortly.
+
+Each ROV's next PDU is scheduled in a ``finally``, so that whatever building or
+sending one raises (reported to :meth:`umci.stack.clock.Clock.fault`) costs that
+PDU, never the ROV's place in the polling: it is asked again when the answer would
+have been overdue.
 """
 
 from __future__ import annotations
@@ -68,8 +73,11 @@ class OperatorPoller:
         if name is None:
             return
         session = self.sessions[name]
-        session.receive(frame.payload, self.clock.now)
-        self.events(name, session.pop_events())
+        try:
+            session.receive(frame.payload, self.clock.now)
+            self.events(name, session.pop_events())
+        except Exception as exc:
+            self.clock.fault("operator receive", exc)
         if not session.answered:
             return  # a late reply to an older PDU: the latest one's clocks the next
         waiting = self._waiting.pop(name, None)
@@ -78,18 +86,28 @@ class OperatorPoller:
             self._next(name)
 
     def _next(self, name: str) -> None:
-        """The next PDU for ``name``: now, then again when the answer is overdue."""
-        now = self.clock.now
+        """The next PDU for ``name``: now, then again when the answer is overdue (or
+        shortly, while the ROV holds the channel)."""
         self._waiting.pop(name, None)
+        wait = self.overdue_s[name]
+        try:
+            if not self._send(name):
+                wait = SILENT_RETRY_S
+        except Exception as exc:
+            self.clock.fault("operator poll", exc)
+        finally:
+            self._waiting[name] = self.clock.after(wait, lambda: self._next(name))
+
+    def _send(self, name: str) -> bool:
+        """Send ``name`` its session's next PDU; False when the session is silent."""
         session = self.sessions[name]
-        pdu = session.next_pdu(now)
+        pdu = session.next_pdu(self.clock.now)
         self.events(name, session.pop_events())
         if pdu is None:
-            self._waiting[name] = self.clock.after(SILENT_RETRY_S, lambda: self._next(name))
-            return
+            return False
         if self.sent is not None:
             self.sent(name, pdu)
         # A PDU still queued for this ROV (an answer overdue, a relay restarted) is
         # stale: the session's next one carries the latest sticks and the pending order.
         self.stack.send(Frame(pdu, OPERATOR_ADDRESS, self.address[name]), supersede=True)
-        self._waiting[name] = self.clock.after(self.overdue_s[name], lambda: self._next(name))
+        return True

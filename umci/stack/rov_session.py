@@ -126,6 +126,8 @@ class RovSession:
         self.settings: ImageSettings | None = None
         self.replies = 0
         self.duplicates = 0
+        #: Operator PDUs that did not decode (dropped, unanswered).
+        self.undecodable = 0
         self._events: list[RovEvent] = [ImageWanted()]
         self._running: Order | None = None
         # The image in flight, and the next one ready behind it, so that the reply to the
@@ -283,6 +285,7 @@ class RovSession:
         try:
             pdu = decode_operator_pdu(data)
         except DecodeError:
+            self.undecodable += 1
             return []
         if self._burst:
             # The operator speaks again, so it no longer listens to the burst: stop it.

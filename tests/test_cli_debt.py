@@ -146,6 +146,23 @@ def test_bad_files(frame: Path, tmp_path: Path) -> None:
         assert_user_error(result.returncode, result.stderr)
 
 
+def test_max_size_bounds_what_decode_takes(tmp_path: Path) -> None:
+    big = tmp_path / "big.png"
+    cv2.imwrite(str(big), photo(300, 1100))
+    stream = tmp_path / "big.debt"
+    encode(big, stream, "--bytes", "500")
+    out = tmp_path / "out.png"
+    refused = run_umci("debt", "decode", str(stream), "-o", str(out))  # above 1024x1024
+    assert_user_error(refused.returncode, refused.stderr)
+    assert "1100x300" in refused.stderr
+    assert not out.exists()
+    assert decode(stream, out, "--max-size", "1100x300").shape == (300, 1100)
+    for bad in ("1100", "0x300", "axb", "5000x10", "1100x300x2"):
+        result = run_umci("debt", "decode", str(stream), "--max-size", bad, "-o", str(out))
+        assert_user_error(result.returncode, result.stderr)
+        assert "--max-size" in result.stderr
+
+
 def assert_user_error(status: int, stderr: str) -> None:
     assert status == 2, stderr
     assert len(stderr.strip().splitlines()) == 1, stderr

@@ -98,7 +98,7 @@ def test_a_simple_image_is_coded_completely_before_the_budget() -> None:
 )
 def test_any_size(height: int, width: int) -> None:
     image = scene(height, width)
-    decoded = debt.decode(debt.encode(image, 4000))
+    decoded = debt.decode(debt.encode(image, 4000), max_size=(width, height))
     assert decoded.shape == (height, width)
     assert psnr(image, decoded) > 30
 
@@ -222,12 +222,12 @@ SMALL = scene(48, 64)
 VALID = debt.encode(SMALL, 400, roi=[(8, 8, 40, 30)], roi_shift=3)
 
 
-def decodes_or_refuses(data: bytes) -> None:
+def decodes_or_refuses(data: bytes, max_size: tuple[int, int] = debt.MAX_SIZE) -> None:
     try:
-        out = debt.decode(data)
+        out = debt.decode(data, max_size=max_size)
     except DecodeError:
         return
-    info = debt.read_header(data)
+    info = debt.read_header(data, max_size=max_size)
     assert out.shape[:2] == (info.height, info.width)
     assert out.dtype == np.uint8
 
@@ -254,6 +254,6 @@ def test_random_payload_behind_a_valid_header(payload: bytes) -> None:
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.binary(max_size=64))
 def test_random_bytes(data: bytes) -> None:
-    # Random headers often promise large images (up to the 4096 x 4096 cap, which
-    # bounds what a stream can make the decoder allocate): few examples, each bounded.
-    decodes_or_refuses(data)
+    # Random headers often promise large images: allowed up to the format's 4096 x 4096
+    # here (the default MAX_SIZE refuses most of them at once), so few examples.
+    decodes_or_refuses(data, (debt.MAX_SIDE, debt.MAX_SIDE))

@@ -39,6 +39,10 @@ B_OFF, B_H, B_W, B_ORIENT, B_CCLASS, B_PARENT, B_SAMERES, B_LEVELS = range(8)
 BAND_COLUMNS = 8
 #: Quadtree levels above the coefficients, at most (a 4096-wide subband needs 12).
 MAX_TREE = 13
+#: The lowest plane a magnitude can have bits in and still fit the int64 ``known``.
+MAX_PLANE = 62
+#: What :func:`run` returns when its arrays do not describe a consistent layout.
+LAYOUT_ERROR = -2
 ORIENT_LL, ORIENT_HL, ORIENT_LH, ORIENT_HH = range(4)
 
 # Range coder state, in one int64 array so numba functions can share it.
@@ -244,7 +248,10 @@ def _sig_context(h: int, v: int, d: int, orient: int) -> int:
 
 @njit(cache=True)
 def tree_shapes(bands: np.ndarray, tree: np.ndarray) -> int:
-    """Fill ``tree[b, k] = (offset, rows, cols)`` of every quadtree level; return the node count."""
+    """Fill ``tree[b, k] = (offset, rows, cols)`` of every quadtree level; return the node count.
+
+    -1 if a subband needs more levels than ``tree`` has room for.
+    """
     total = 0
     for b in range(bands.shape[0]):
         h, w = bands[b, B_H], bands[b, B_W]
@@ -252,6 +259,8 @@ def tree_shapes(bands: np.ndarray, tree: np.ndarray) -> int:
         while h > 1 or w > 1:
             h, w = (h + 1) // 2, (w + 1) // 2
             k += 1
+            if k >= tree.shape[1]:
+                return -1  # deeper than the table holds: refuse rather than write past it
             tree[b, k, 0], tree[b, k, 1], tree[b, k, 2] = total, h, w
             total += h * w
         bands[b, B_LEVELS] = k
@@ -259,8 +268,55 @@ def tree_shapes(bands: np.ndarray, tree: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def node_maxima(bands: np.ndarray, tree: np.ndarray, mag: np.ndarray, nodemax: np.ndarray) -> None:
-    """The largest magnitude under every quadtree node (the encoder's set tests)."""
+def layout_ok(bands: np.ndarray, tree: np.ndarray, count: int, nodes: int, top_plane: int) -> bool:
+    """Whether the subband and quadtree tables keep every index of the kernels in range.
+
+    The kernels run without bounds checks and the payload steers which coefficients
+    and nodes they visit, so this proves once, up front, what the loops then rely on:
+    every subband non-empty and inside ``count`` coefficients (an empty one would put
+    its quadtree root on its neighbour's first coefficient, or past the end of the
+    arrays: the heap corruption of issue 17), its quadtree levels halving down to one
+    root node and lying inside ``nodes``, at most ``MAX_TREE`` of them (so the cleanup
+    stack, at most ``3 * MAX_TREE + 1`` deep, fits), its parent a real subband and
+    its orientation and component class naming real contexts.
+    """
+    nb = bands.shape[0]
+    if bands.shape[1] < BAND_COLUMNS or tree.shape[0] < nb or tree.shape[1] < MAX_TREE + 1:
+        return False
+    if tree.shape[2] < 3 or not -1 <= top_plane <= MAX_PLANE:
+        return False
+    for b in range(nb):
+        off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
+        if h < 1 or w < 1 or off < 0 or off + h * w > count:
+            return False
+        if not (0 <= bands[b, B_ORIENT] <= ORIENT_HH and 0 <= bands[b, B_CCLASS] <= 1):
+            return False
+        if not -1 <= bands[b, B_PARENT] < nb:
+            return False
+        levels = bands[b, B_LEVELS]
+        if not 0 <= levels <= MAX_TREE:
+            return False
+        rows, cols = h, w
+        for k in range(1, levels + 1):
+            rows, cols = (rows + 1) // 2, (cols + 1) // 2
+            base = tree[b, k, 0]
+            if tree[b, k, 1] != rows or tree[b, k, 2] != cols or base < 0:
+                return False
+            if base + rows * cols > nodes:
+                return False
+        if rows != 1 or cols != 1:
+            return False
+    return True
+
+
+@njit(cache=True)
+def node_maxima(bands: np.ndarray, tree: np.ndarray, mag: np.ndarray, nodemax: np.ndarray) -> bool:
+    """The largest magnitude under every quadtree node (the encoder's set tests).
+
+    False (and nothing written) if the tables do not fit the arrays.
+    """
+    if not layout_ok(bands, tree, mag.shape[0], nodemax.shape[0], -1):
+        return False
     for b in range(bands.shape[0]):
         off, h, w = bands[b, B_OFF], bands[b, B_H], bands[b, B_W]
         for k in range(1, bands[b, B_LEVELS] + 1):
@@ -279,6 +335,7 @@ def node_maxima(bands: np.ndarray, tree: np.ndarray, mag: np.ndarray, nodemax: n
                                 if ci < pkh and cj < pkw:
                                     m = max(m, nodemax[tree[b, k - 1, 0] + ci * pkw + cj])
                     nodemax[base + i * kw + j] = m
+    return True
 
 
 @njit(cache=True, inline="always")
@@ -379,7 +436,21 @@ def run(
     coarsest details) is ``bands[b, B_PARENT]`` (-1 for none). The decoder fills
     ``sign``, ``known`` (magnitude bits decoded), ``sig_plane`` (plane where each
     coefficient became significant) and ``low_plane`` (lowest plane decoded).
+
+    :data:`LAYOUT_ERROR` (nothing coded) if the arrays do not fit the tables: every
+    index the loops take is proven in range here (:func:`layout_ok`), never assumed.
     """
+    count = sig.shape[0]
+    if (
+        min(sig_plane.shape[0], low_plane.shape[0], known.shape[0], sign.shape[0]) < count
+        or (not decoding and (mag.shape[0] < count or nodemax.shape[0] < nodesig.shape[0]))
+        or ctx.shape[0] < N_CONTEXTS
+        or ctx.shape[1] < 4
+        or st[S_POS] < 0
+        or (decoding and st[S_LIMIT] > buf.shape[0])
+        or not layout_ok(bands, tree, count, nodesig.shape[0], top_plane)
+    ):
+        return LAYOUT_ERROR
     nb = bands.shape[0]
     coded_at = np.full(sig.shape[0], 127, np.int8)
     # Significant coefficients per subband: a subband with none has nothing to
@@ -522,8 +593,9 @@ def reconstruct(
     known: np.ndarray,
 ) -> np.ndarray:  # fmt: skip
     """Signed magnitudes from what was decoded, placed inside each coefficient's interval."""
-    out = np.zeros(sig.shape[0])
-    for idx in range(sig.shape[0]):
+    count = min(sig.shape[0], sign.shape[0], sig_plane.shape[0], low_plane.shape[0], known.shape[0])
+    out = np.zeros(count)
+    for idx in range(count):
         if sig[idx]:
             bias = BIAS_SIGNIFICANT if low_plane[idx] == sig_plane[idx] else BIAS_REFINED
             value = known[idx] + bias * (np.int64(1) << low_plane[idx])

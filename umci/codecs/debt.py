@@ -31,6 +31,10 @@ from umci.stack.bits import Field, Layout, flag, reserved
 
 VERSION = 1
 MAX_SIDE = 4096
+#: The largest image (width, height) :func:`decode` accepts unless told otherwise: the
+#: default camera's frame. What a decode costs grows with this area (docs/debt.md,
+#: "Untrusted streams"), so a caller passes the largest its camera can send, not more.
+MAX_SIZE = (320, 240)
 MAX_LEVELS = 12
 MAX_ROIS = 7
 MAX_SHIFT = 15
@@ -40,6 +44,11 @@ ROI_RINGS = 2
 ROI_RING_STEP = 2
 #: Magnitudes are coded with two fractional bits (quarter-unit precision).
 FRACTION_BITS = 2
+#: At most how much one 1-D analysis step (low- or high-pass, borders included) can
+#: multiply the largest magnitude of its input: the largest absolute row sum of the
+#: step's matrix, 1.95211 for the low-pass (tests/test_debt_safety.py computes it).
+#: With pixels within +-128 it bounds the top plane a stream can honestly have.
+STEP_GAIN = 1.9522
 
 HEADER = Layout(
     "debt",
@@ -89,6 +98,30 @@ def default_levels(height: int, width: int) -> int:
     if side < 8:
         return 0 if side < 2 else 1
     return max(1, min(MAX_LEVELS, math.ceil(math.log2(side / 4))))
+
+
+def max_levels(height: int, width: int) -> int:
+    """The most decomposition levels a size can take.
+
+    A level splits rows and columns in two, so both must still be at least 2 when it
+    starts: a level on a side of 1 would leave subbands with no coefficients, which
+    the coder has nothing to code in (and which corrupted memory before issue 17).
+    Chroma, at half size with one level fewer, meets the same condition.
+    """
+    return min(MAX_LEVELS, (min(height, width) - 1).bit_length())
+
+
+def max_top(levels: int, roi_shift: int) -> int:
+    """The highest bitplane any image can reach at ``levels`` and ``roi_shift``.
+
+    Pixels are level-shifted into -128..127, each of the ``2 * levels`` 1-D steps
+    multiplies the largest magnitude by at most :data:`STEP_GAIN`, magnitudes get
+    :data:`FRACTION_BITS` and an ROI scales them by ``2**roi_shift``. A header asking
+    for a higher plane is not an encoder's and would only buy a crafted stream empty
+    planes to scan.
+    """
+    largest = math.floor(128 * STEP_GAIN ** (2 * levels) * (1 << FRACTION_BITS) + 0.5)
+    return (largest << roi_shift).bit_length() - 1
 
 
 def _components(image: np.ndarray, mono: bool) -> tuple[list[np.ndarray], bool]:
@@ -259,8 +292,13 @@ def _encode(
         raise EncodeError(f"{roi_shift} is not in 0..{MAX_SHIFT}", field="roi_shift")
     planes, colour = _components(image, mono)
     lv = default_levels(height, width) if levels is None else levels
-    if not 0 <= lv <= MAX_LEVELS:
-        raise EncodeError(f"{lv} is not in 0..{MAX_LEVELS}", field="levels")
+    most = max_levels(height, width)
+    if not 0 <= lv <= most:
+        raise EncodeError(
+            f"{lv} is not in 0..{most} for a {width}x{height} image (each level halves "
+            "both sides, which must be at least 2 when it starts)",
+            field="levels",
+        )
     header_size = HEADER.size + ROI_RECT.size * len(rects)
     if max_bytes < header_size:
         raise EncodeError(
@@ -343,23 +381,55 @@ def _code(
         return b""
     coder = _Coder(bands, mag.size, ctx)
     nodemax = np.zeros(coder.nodes, np.int64)
-    bitplane.node_maxima(bands, coder.tree, mag, nodemax)
     buf = np.zeros(budget + 8, np.uint8)
     st = bitplane.new_state(budget)
-    stopped = bitplane.run(
-        False, bands, coder.tree, info.top, mag, sign, nodemax, buf, st, coder.ctx,
-        coder.sig, coder.sig_plane, coder.low_plane, coder.known, coder.nodesig,
-    )  # fmt: skip
-    if stopped < 0:
+    stopped = bitplane.LAYOUT_ERROR
+    if bitplane.node_maxima(bands, coder.tree, mag, nodemax):
+        stopped = bitplane.run(
+            False, bands, coder.tree, info.top, mag, sign, nodemax, buf, st, coder.ctx,
+            coder.sig, coder.sig_plane, coder.low_plane, coder.known, coder.nodesig,
+        )  # fmt: skip
+    if stopped == bitplane.LAYOUT_ERROR:
+        raise EncodeError(f"no subband layout for {info.width}x{info.height}", field="levels")
+    if stopped == -1:
         bitplane.flush(st, buf)
     return bytes(buf[: min(int(st[bitplane.S_POS]), budget)])
 
 
-def read_header(data: bytes) -> StreamInfo:
-    """Parse and check a stream's header; DecodeError names what is wrong."""
+def read_header(data: bytes, *, max_size: tuple[int, int] = MAX_SIZE) -> StreamInfo:
+    """Parse and check a stream's header; DecodeError names what is wrong.
+
+    Everything the header implies is checked before anything is allocated: the size
+    against ``max_size`` (width, height: the largest image the caller will take; a
+    rotated frame is not the same size), the levels against what the size can take
+    (:func:`max_levels`), the top plane against what any image can reach
+    (:func:`max_top`) and the ROI rectangles against the image.
+    """
     data = bytes(data)
     v = HEADER.unpack(data, 0)
     width, height = v["width_m1"] + 1, v["height_m1"] + 1
+    max_width, max_height = max_size
+    if width > max_width or height > max_height:
+        raise DecodeError(
+            f"{width}x{height} is larger than the {max_width}x{max_height} allowed",
+            field="size",
+            offset=1,
+        )
+    levels, top, shift = v["levels"], v["top"] - 1, v["roi_shift"]
+    if levels > max_levels(height, width):
+        raise DecodeError(
+            f"{levels} levels is more than a {width}x{height} image can take "
+            f"({max_levels(height, width)})",
+            field="levels",
+            offset=0,
+        )
+    if top > max_top(levels, shift):
+        raise DecodeError(
+            f"plane {top} is above {max_top(levels, shift)}, the highest any image reaches "
+            f"at {levels} levels and ROI shift {shift}",
+            field="top",
+            offset=4,
+        )
     rects = []
     for k in range(v["roi_count"]):
         offset = HEADER.size + k * ROI_RECT.size
@@ -368,15 +438,18 @@ def read_header(data: bytes) -> StreamInfo:
         if not (rect[0] < rect[2] <= width and rect[1] < rect[3] <= height):
             raise DecodeError(f"ROI {rect} is outside {width}x{height}", field="roi", offset=offset)
         rects.append(rect)
-    return StreamInfo(
-        width, height, bool(v["colour"]), v["levels"], v["top"] - 1, tuple(rects), v["roi_shift"]
-    )
+    return StreamInfo(width, height, bool(v["colour"]), levels, top, tuple(rects), shift)
 
 
-def decode(data: bytes) -> np.ndarray:
-    """Decode a DEBT stream or any prefix of it: uint8 grey (H, W) or BGR (H, W, 3)."""
+def decode(data: bytes, *, max_size: tuple[int, int] = MAX_SIZE) -> np.ndarray:
+    """Decode a DEBT stream or any prefix of it: uint8 grey (H, W) or BGR (H, W, 3).
+
+    ``max_size`` (width, height) is the largest image accepted; a header asking for
+    more raises DecodeError before anything is allocated, so what a stream can cost
+    is bounded by it and by the stream's length (docs/debt.md, "Untrusted streams").
+    """
     data = bytes(data)
-    info = read_header(data)
+    info = read_header(data, max_size=max_size)
     shapes = _component_shapes(info.width, info.height, info.colour)
     comp_levels = _component_levels(info.levels, info.colour)
     bands, regions = _band_table(shapes, comp_levels)
@@ -388,10 +461,12 @@ def decode(data: bytes) -> np.ndarray:
         st = bitplane.new_state(payload.size)
         bitplane.start_decoder(st, payload)
         dummy = np.zeros(1, np.int64)
-        bitplane.run(
+        stopped = bitplane.run(
             True, bands, coder.tree, info.top, dummy, sign, dummy, payload, st, coder.ctx,
             coder.sig, coder.sig_plane, coder.low_plane, coder.known, coder.nodesig,
         )  # fmt: skip
+        if stopped == bitplane.LAYOUT_ERROR:
+            raise DecodeError(f"no subband layout for {info.width}x{info.height}", field="levels")
     values = bitplane.reconstruct(coder.sig, sign, coder.sig_plane, coder.low_plane, coder.known)
     values /= 1 << FRACTION_BITS
     planes = _dequantise(values, regions, shapes, comp_levels, info)

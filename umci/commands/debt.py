@@ -22,10 +22,18 @@ Image = npt.NDArray[np.uint8]
 
 #: The MERBOTS operator GUI's ROI shift range, which the stream header carries.
 MAX_SHIFT = 15
+#: The largest side a DEBT header can carry (the codec's MAX_SIDE, not imported here
+#: so that ``umci`` starts without compiling the codec).
+MAX_SIDE = 4096
 #: The shift used when --roi is given without --shift: at 500-1000 bytes it buys
 #: most of the ROI's gain (about +2 to +4 dB) for 2-3 dB of background.
 DEFAULT_SHIFT = 2
 DEFAULT_BUDGETS = "500,1000,2000"
+#: The largest image ``umci debt decode`` takes unless told otherwise: 1024 a side
+#: holds both orientations of the usual camera frames (320x240 to 1024x768) while a
+#: hostile file stays cheap (docs/debt.md, "Untrusted streams"); the stream format
+#: itself goes up to 4096x4096.
+DEFAULT_MAX_SIZE = (1024, 1024)
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -126,6 +134,15 @@ def _register_decode(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -
         help="decode only the first N bytes (N at least the header)",
     )
     decode.add_argument(
+        "--max-size",
+        metavar="WxH",
+        default=f"{DEFAULT_MAX_SIZE[0]}x{DEFAULT_MAX_SIZE[1]}",
+        help="largest image to decode, width x height (default %(default)s; streams go up "
+        "to 4096x4096). A stream whose header asks for more is refused before any work: "
+        "what a decode can cost grows with this size, so a hostile file cannot make it "
+        "take long",
+    )
+    decode.add_argument(
         "-o", "--output", metavar="OUT", type=Path, required=True, help="image file to write"
     )
     decode.set_defaults(func=_decode)
@@ -198,6 +215,7 @@ def _encode(args: argparse.Namespace) -> int:
 
 
 def _decode(args: argparse.Namespace) -> int:
+    max_size = _parse_size(args.max_size)
     stream = _read_bytes(args.input)
     data = stream
     if args.prefix is not None:
@@ -206,7 +224,7 @@ def _decode(args: argparse.Namespace) -> int:
         data = stream[: args.prefix]
     from umci.codecs import debt
 
-    image = debt.decode(data)
+    image = debt.decode(data, max_size=max_size)
     _write_image(args.output, image)
     height, width = image.shape[:2]
     kind = "grey" if image.ndim == 2 else "colour"
@@ -271,6 +289,18 @@ def _shift(shift: int | None, has_roi: bool) -> int:
     if not has_roi:
         raise EncodeError("a shift needs at least one --roi rectangle", field="--shift")
     return shift
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    """``WxH`` as (width, height), each 1..4096 (the most a DEBT header can say)."""
+    parts = text.lower().split("x")
+    try:
+        width, height = (int(p) for p in parts)
+    except ValueError:
+        raise UmciError(f"--max-size: {text!r} is not WIDTHxHEIGHT, e.g. 320x240") from None
+    if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
+        raise UmciError(f"--max-size: {text!r} is not within 1..{MAX_SIDE} a side")
+    return width, height
 
 
 def _parse_budgets(text: str) -> list[int]:

@@ -198,3 +198,36 @@ def test_original_frames_of_later_versions() -> None:
     assert rts["mac"] == {"type": "rts", "ack_mask": 0, "size_bytes": 58}
     again = run_umci("frame", "encode", stdin=json.dumps(rts))
     assert again.stdout.strip() == "551001001def0b"
+
+
+@pytest.mark.parametrize(
+    ("stdin", "message"),
+    [
+        (
+            '{"src":0,"dst":1,"pdu":{"order":{"type":"goto","x_m":1e307,"y_m":0,"z_m":0,'
+            '"heading_deg":0}}}',
+            "goto.x_m: 1e+307 m is out of range",
+        ),
+        ('{"src":0,"dst":1,"pdu":{"status":{"z_m":-1e308}}}', "status.z_m"),
+        ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+        ('{"src":0,"dst":1,"pdu":{"order":{"type":"move","x":' + "9" * 5000 + "}}}", "digits"),
+    ],
+    ids=["goto-1e307", "status-1e308", "nested", "5000-digits"],
+)
+def test_hostile_json_is_one_line_and_exit_2(stdin: str, message: str) -> None:
+    """Each of these ended in a traceback and exit 1 (OverflowError, RecursionError,
+    ValueError from the JSON parser)."""
+    out = run_umci("frame", "encode", stdin=stdin)
+    assert out.returncode == 2, out.stderr
+    assert message in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(("args", "stdin"), [(("",), ""), ((" : ",), ""), (("-",), "\n  \n")])
+def test_decoding_nothing_is_an_error(args: tuple[str, ...], stdin: str) -> None:
+    """``umci frame decode ""`` printed nothing and exited 0, as if a frame had decoded."""
+    out = run_umci("frame", "decode", *args, stdin=stdin)
+    assert out.returncode == 2
+    assert out.stdout == ""
+    assert out.stderr.startswith("umci frame: error: HEX: ")
+    assert len(out.stderr.strip().splitlines()) == 1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from tests.strategies import (
@@ -32,7 +32,7 @@ from umci.stack.orders import (
     decode_order,
     encode_order,
 )
-from umci.stack.rov_pdu import RovPdu, decode_rov_pdu, encode_rov_pdu
+from umci.stack.rov_pdu import MAX_TRUNK, RovPdu, decode_rov_pdu, encode_rov_pdu
 from umci.stack.status import RovStatus, decode_status, encode_status
 
 
@@ -189,3 +189,40 @@ def test_rov_pdu_with_wrong_status_length() -> None:
     data[0] = 13
     with pytest.raises(DecodeError, match="status length 13"):
         decode_rov_pdu(bytes(data))
+
+
+# --- found by the fuzzers (tests/fuzz) ------------------------------------------------
+
+
+@given(st.integers(MAX_TRUNK + 1, 253), st.integers(0, 255))
+def test_a_trunk_longer_than_any_image_has_is_refused(size: int, fill: int) -> None:
+    """A status-less PDU has room for 253 trunk bytes, but no image has trunks over 241:
+    the decoder used to take them, and the frame then failed to re-encode."""
+    payload = bytes((0xC0, 0x80)) + bytes((fill,)) * size
+    with pytest.raises(DecodeError, match=f"trunk: byte 2: {size} bytes is more than 241"):
+        decode_rov_pdu(payload)
+    obj = frame_to_json(encode_frame(Frame(payload, src=3, dst=0)))
+    assert obj["pdu"] is None
+    assert "more than 241" in obj["error"]
+
+
+@given(st.binary(min_size=2, max_size=253))
+@example(bytes(253))
+def test_every_status_less_rov_pdu_that_decodes_re_encodes(tail: bytes) -> None:
+    payload = bytes((0x00,)) + tail
+    try:
+        pdu = decode_rov_pdu(payload)
+    except DecodeError:
+        return
+    assert encode_rov_pdu(pdu) == payload
+    frame = encode_frame(Frame(payload, src=3, dst=0))
+    assert frame_from_json(frame_to_json(frame)) == frame
+
+
+@pytest.mark.parametrize("metres", [1e307, -1e307, 1e300, 10**400, float("inf")])
+def test_positions_far_beyond_int16_are_encode_errors(metres: float) -> None:
+    """1e307 m times 100 is infinity, which round() cannot take (OverflowError before)."""
+    with pytest.raises(EncodeError, match=r"goto\.x_m"):
+        encode_order(GoTo(metres, 0, 0, 0))
+    with pytest.raises(EncodeError, match=r"status\.z_m"):
+        encode_status(RovStatus(z_m=metres))

@@ -132,3 +132,15 @@ def test_single_bit_errors_are_repaired_and_double_ones_are_not() -> None:
             two[b // 8] ^= 0x80 >> (b % 8)
         # CRC-16/XMODEM's Hamming distance 4: two errors are detected, never "repaired".
         assert repair_single_bit(bytes(two)) is None
+
+
+def test_a_repaired_preamble_still_has_to_make_a_frame() -> None:
+    """Found by fuzzing: one flipped preamble bit put back, a CRC that matches over
+    zeros, but a length byte (outside the paper framing's CRC) saying 6 bytes where 1
+    follows: that was returned as "repaired", and decoding it raised."""
+    from umci.stack.frame import repair_single_bit
+
+    assert repair_single_bit(bytes.fromhex("d506000000"), "paper") is None
+    moved = bytearray.fromhex("55070081 0AEC0005 8162AA")
+    moved[0] ^= 0x80
+    assert repair_single_bit(bytes(moved), "paper") == bytes.fromhex("55070081 0AEC0005 8162AA")

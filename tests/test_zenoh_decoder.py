@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import queue
+import struct
 import subprocess
 import sys
 import threading
@@ -12,6 +13,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 import msgpack
+import pytest
 import zenoh
 
 from tests.helpers import MOVE_PDU_JSON
@@ -50,6 +52,41 @@ def test_decoder_function_frames_and_msgpack() -> None:
     # Garbage on a frame key and on a structured key is shown, not raised.
     assert "error" in json.loads(decode(tx, b"\x00\x01"))
     assert "error" in json.loads(decode(keys.rov_status("twinbot", 3), b"\xc1"))
+
+
+#: 40 nested arrays as shown: cut after 33 levels.
+DEEP_JSON: object = {"error": "nested deeper than 32"}
+for _ in range(33):
+    DEEP_JSON = [DEEP_JSON]
+TIMESTAMP_JSON = {
+    "timestamp": {"seconds": 1, "nanoseconds": 2, "utc": "1970-01-01T00:00:01.000000002Z"}
+}
+
+
+@pytest.mark.parametrize(
+    ("payload", "shown"),
+    [
+        (msgpack.packb(msgpack.Timestamp(1, 2)), TIMESTAMP_JSON),
+        # a 96-bit timestamp beyond any date
+        (
+            b"\xc7\x0c\xff" + struct.pack(">Iq", 5, 2**62),
+            {"timestamp": {"seconds": 2**62, "nanoseconds": 5, "utc": None}},
+        ),
+        (msgpack.packb(msgpack.ExtType(5, b"ab")), {"ext": 5, "hex": "6162"}),
+        (msgpack.packb([float("nan"), float("-inf")]), ["nan", "-inf"]),
+        (b"\x81\x92\x01\x02\x03", {"[1,2]": 3}),  # an array as a map key
+        (b"\xa2\xff\x41", "\ufffdA"),  # a string that is not UTF-8
+        (b"\x91" * 40 + b"\x01", DEEP_JSON),
+    ],
+    ids=["timestamp", "timestamp-96", "ext", "nan", "array-key", "not-utf8", "deep"],
+)
+def test_any_msgpack_is_one_line_of_strict_json(payload: bytes, shown: object) -> None:
+    """Timestamps and other extensions raised TypeError, NaN printed non-JSON, an array
+    as a map key was "not msgpack", and deep nesting raised RecursionError."""
+    line = decode(keys.rov_status("twinbot", 3), payload)
+    assert json.loads(line, parse_constant=lambda name: pytest.fail(f"{name} in {line}")) == shown
+    deep = decode(keys.rov_status("twinbot", 3), b"\x91" * 1000 + b"\x01")
+    assert "nested deeper than 32" in deep
 
 
 class LineReader:
@@ -111,6 +148,12 @@ def test_zenoh_cli_subscribe_prints_decoded_frames(
             if json.loads(line) != EXPECTED:
                 break
         assert json.loads(line) == {"armed": True, "x_m": -2.5}
+
+        # A msgpack Timestamp made the decoder raise inside the CLI; now it is a line.
+        zenoh_client.put(status, msgpack.packb({"t": msgpack.Timestamp(1, 2)}))
+        line = reader.get(timeout=10)
+        assert line is not None
+        assert json.loads(line) == {"t": TIMESTAMP_JSON}
     finally:
         proc.terminate()
         proc.wait(timeout=10)

@@ -74,21 +74,49 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     layouts.set_defaults(func=_layouts)
 
 
-def _hex_bytes(text: str) -> bytes:
+def parse_hex(text: str) -> bytes:
+    """The bytes written in ``text`` (spaces, colons and a leading ``0x`` ignored).
+
+    DecodeError when it is not hexadecimal or holds no byte at all: an empty argument
+    is a mistake (an unset shell variable, a blank capture line), not an empty frame.
+    """
     cleaned = "".join(text.replace(":", " ").split())
     if cleaned.lower().startswith("0x"):
         cleaned = cleaned[2:]
+    if not cleaned:
+        raise DecodeError("no bytes given", field="HEX")
     try:
         return bytes.fromhex(cleaned)
     except ValueError:
         raise DecodeError(f"{text.strip()!r} is not hexadecimal", field="HEX") from None
 
 
+def parse_json(text: str) -> bytes:
+    """The frame that the JSON object in ``text`` describes; EncodeError says what is wrong.
+
+    The standard library's parser raises more than ``JSONDecodeError`` on hostile
+    text: ``RecursionError`` past ~1,000 levels of nesting and ``ValueError`` for an
+    integer of more than 4,300 digits; each is one line here, like any bad input.
+    """
+    try:
+        obj = json.loads(text)
+    except RecursionError:
+        raise EncodeError("standard input is nested too deeply to be a frame") from None
+    except ValueError as exc:  # JSONDecodeError is one
+        raise EncodeError(f"standard input is not JSON: {exc}") from None
+    return frame_from_json(obj)
+
+
 def _decode(args: argparse.Namespace) -> int:
-    lines = sys.stdin.read().splitlines() if args.hex == "-" else [args.hex]
+    if args.hex == "-":
+        lines = [line for line in sys.stdin.read().splitlines() if line.strip()]
+        if not lines:
+            raise DecodeError("standard input holds no frame", field="HEX")
+    else:
+        lines = [args.hex]
     status = 0
-    for line in filter(str.strip, lines):
-        obj = frame_to_json(_hex_bytes(line), framing=args.framing, direction=args.direction)
+    for line in lines:
+        obj = frame_to_json(parse_hex(line), framing=args.framing, direction=args.direction)
         print(json.dumps(obj))
         if "error" in obj:
             status = EXIT_BAD_PDU
@@ -96,12 +124,7 @@ def _decode(args: argparse.Namespace) -> int:
 
 
 def _encode(args: argparse.Namespace) -> int:
-    text = sys.stdin.read()
-    try:
-        obj = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise EncodeError(f"standard input is not JSON: {exc}") from None
-    print(frame_from_json(obj).hex())
+    print(parse_json(sys.stdin.read()).hex())
     return 0
 
 

@@ -12,7 +12,9 @@ What the plugin and the emulator share (reference: middleware anchors §8.1):
   hold CR or LF, then CR LF.
 
 :class:`LineParser` cuts a byte stream into lines and received payloads, reading a
-payload by its declared length wherever the reads fall.
+payload by its declared length wherever the reads fall. What it holds is bounded
+(:data:`LINE_MAX`, :data:`BURST_MAX`): a declared length that is not a plain decimal
+within its kind's limit, or a line that never ends, is shown as a :class:`Line`.
 """
 
 from __future__ import annotations
@@ -21,6 +23,12 @@ from dataclasses import dataclass
 
 #: The largest instant message; longer payloads go as burst data.
 IM_MAX = 64
+#: The largest burst the parser reads: the modem's TX FIFO (2048 bytes in the S2CR
+#: models), so no transmission is longer. A larger declared length is a garbled line.
+BURST_MAX = 2048
+#: A line with no LF after this many bytes is cut and shown as it is: the modem's
+#: own lines are short, and line noise must not make the parser hold bytes forever.
+LINE_MAX = 512
 #: Fields after ``RECVIM``/``RECV`` and before the payload.
 RECV_FIELDS = 8
 BROADCAST = 255
@@ -58,10 +66,20 @@ class Line:
 
 
 class LineParser:
-    """Splits the modem's output into :class:`Line` and :class:`Received` items."""
+    """Splits the modem's output into :class:`Line` and :class:`Received` items.
+
+    Every decision depends only on the bytes at the start of the buffer (a line's
+    first :data:`LINE_MAX` + 1, a payload's declared length), never on where the
+    reads fell, so the items are the same whatever the chunks.
+    """
 
     def __init__(self) -> None:
         self._buf = bytearray()
+
+    @property
+    def pending(self) -> int:
+        """Bytes held, waiting for more to decide on them."""
+        return len(self._buf)
 
     def feed(self, chunk: bytes) -> list[Line | Received]:
         self._buf += chunk
@@ -70,44 +88,46 @@ class LineParser:
             item = self._next()
             if item is None:
                 return items
-            items.append(item)
+            if not (isinstance(item, Line) and not item.text):  # blank lines are skipped
+                items.append(item)
 
     def _next(self) -> Line | Received | None:
-        buf = self._buf
-        head = bytes(buf[:8])
-        if head.startswith((b"RECVIM,", b"RECV,")):
+        """The next item at the start of the buffer (a blank Line for an empty one)."""
+        if bytes(self._buf[:8]).startswith((b"RECVIM,", b"RECV,")):
             return self._received()
-        end = buf.find(b"\n")
+        return self._line()
+
+    def _line(self) -> Line | None:
+        """The line at the start of the buffer, cut at LINE_MAX bytes if it has no LF."""
+        buf = self._buf
+        end = buf.find(b"\n", 0, LINE_MAX + 1)
         if end < 0:
-            return None
+            if len(buf) <= LINE_MAX:
+                return None
+            text = bytes(buf[:LINE_MAX]).decode(errors="replace")
+            del buf[:LINE_MAX]
+            return Line(text)
         text = bytes(buf[:end]).rstrip(b"\r").decode(errors="replace")
         del buf[: end + 1]
-        return Line(text) if text else self._next()
+        return Line(text)
 
     def _received(self) -> Received | Line | None:
         buf = self._buf
+        # The header is one line: its commas come before any LF.
+        newline = buf.find(b"\n", 0, LINE_MAX + 1)
+        stop = newline if newline >= 0 else LINE_MAX
         commas, pos = [], -1
         for _ in range(RECV_FIELDS + 1):
-            pos = buf.find(b",", pos + 1)
-            if pos < 0:
-                newline = buf.find(b"\n")
-                if newline >= 0:  # a RECV line too short to carry data: show it as it is
-                    text = bytes(buf[:newline]).rstrip(b"\r").decode(errors="replace")
-                    del buf[: newline + 1]
-                    return Line(text)
-                return None
+            pos = buf.find(b",", pos + 1, stop)
+            if pos < 0:  # too short a line to carry data: show it as it is
+                return self._line() if newline >= 0 or len(buf) > LINE_MAX else None
             commas.append(pos)
         fields = bytes(buf[: commas[-1]]).decode(errors="replace").split(",")
         kind, values = fields[0], fields[1:]
-        try:
-            length, src, dst = int(values[0]), int(values[1]), int(values[2])
-        except ValueError:
-            newline = buf.find(b"\n")
-            if newline < 0:
-                return None
-            text = bytes(buf[:newline]).rstrip(b"\r").decode(errors="replace")
-            del buf[: newline + 1]
-            return Line(text)
+        length, src, dst = (_decimal(v) for v in values[:3])
+        limit = IM_MAX if kind == "RECVIM" else BURST_MAX
+        if length is None or src is None or dst is None or length > limit:
+            return self._line() if newline >= 0 or len(buf) > LINE_MAX else None
         start = commas[-1] + 1
         if len(buf) < start + length:
             return None
@@ -119,3 +139,14 @@ class LineParser:
             return None  # the terminator has not arrived yet
         del buf[:rest]
         return Received(kind, src, dst, payload, tuple(values[3:]))
+
+
+def _decimal(text: str) -> int | None:
+    """A plain ASCII decimal of at most 5 digits, else None.
+
+    ``int()`` would also take ``" 7"``, ``"1_0"``, ``"-5"`` and other scripts' digits,
+    none of which the modem writes: a field like that means a garbled line.
+    """
+    if not (0 < len(text) <= 5 and text.isascii() and text.isdigit()):
+        return None
+    return int(text)

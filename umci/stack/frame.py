@@ -193,16 +193,20 @@ def repair_single_bit(data: bytes, framing: Framing | str = Framing.UMCI) -> byt
     if len(data) < fmt.overhead:
         return None
     if not data.startswith(fmt.preamble):
-        fixed = fmt.preamble + data[len(fmt.preamble) :]
-        flipped = sum(bin(a ^ b).count("1") for a, b in zip(data, fixed, strict=False))
-        return fixed if flipped == 1 and crc16_ok(fixed[fmt.crc_from :]) else None
-    covered = data[fmt.crc_from :]
-    bit = _single_bit_syndromes(len(covered)).get(binascii.crc_hqx(covered, 0))
-    if bit is None:
-        return None
-    block = bytearray(covered)
-    block[bit // 8] ^= 0x80 >> (bit % 8)
-    repaired = data[: fmt.crc_from] + bytes(block)
+        repaired = fmt.preamble + data[len(fmt.preamble) :]
+        flipped = sum(bin(a ^ b).count("1") for a, b in zip(data, repaired, strict=False))
+        if flipped != 1 or not crc16_ok(repaired[fmt.crc_from :]):
+            return None
+    else:
+        covered = data[fmt.crc_from :]
+        bit = _single_bit_syndromes(len(covered)).get(binascii.crc_hqx(covered, 0))
+        if bit is None:
+            return None
+        block = bytearray(covered)
+        block[bit // 8] ^= 0x80 >> (bit % 8)
+        repaired = data[: fmt.crc_from] + bytes(block)
+    # Either way the result must be a frame: a CRC that matches says nothing of a
+    # length byte outside it (the paper framing's) that disagrees with the bytes.
     try:
         inspect_frame(repaired, framing)
     except DecodeError:

@@ -67,9 +67,14 @@ HEADING_MAX_DEG = 360
 def metres_to_cm(value: float, field: str) -> int:
     """Round metres to the wire's centimetres; reject what int16 cannot hold."""
     lo, hi = POSITION_LIMIT_CM
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
         raise EncodeError(f"{value!r} is not a finite number of metres", field=field)
-    cm = round(value * CM_PER_M)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise EncodeError(f"{value!r} is not a finite number of metres", field=field)
+    # Bound the metres before scaling: 1e307 m scales to inf, which round() cannot take,
+    # and math.isfinite() cannot take an int of 400 digits.
+    near = lo / CM_PER_M - 1 <= value <= hi / CM_PER_M + 1
+    cm = round(value * CM_PER_M) if near else lo - 1
     if not lo <= cm <= hi:
         raise EncodeError(
             f"{value} m is out of range {lo / CM_PER_M}..{hi / CM_PER_M} m", field=field

@@ -77,6 +77,14 @@ def decode_rov_pdu(data: bytes) -> RovPdu:
         )
     status = decode_status(data, INFO.size) if status_len else None
     trunk_info = TRUNK_INFO.unpack(data, INFO.size + status_len)
+    trunk_at = INFO.size + status_len + TRUNK_INFO.size
+    # A status-less PDU has room for 12 bytes more, but its trunk belongs to an image
+    # whose trunks all have one length, and the first PDU of every transmission
+    # carries the status: no trunk is longer than MAX_TRUNK, which the encoder holds to.
+    if len(data) - trunk_at > MAX_TRUNK:
+        raise DecodeError(
+            f"{len(data) - trunk_at} bytes is more than {MAX_TRUNK}", field="trunk", offset=trunk_at
+        )
     return RovPdu(
         status=status,
         ft=bool(info["ft"]),
@@ -84,6 +92,6 @@ def decode_rov_pdu(data: bytes) -> RovPdu:
         isn=trunk_info["isn"],
         ci=bool(trunk_info["ci"]),
         itsn=trunk_info["itsn"],
-        trunk=data[INFO.size + status_len + TRUNK_INFO.size :],
+        trunk=data[trunk_at:],
         recovered=bool(info["recovered"]),
     )

@@ -234,8 +234,9 @@ def test_dump_of_a_customised_scenario_round_trips() -> None:
 
 @settings(max_examples=30, deadline=None)
 @given(
-    north=st.floats(-1e4, 1e4, allow_nan=False),
-    down=st.floats(0, 6000, allow_nan=False),
+    # Any pose of the site: the wire's int16 centimetres bound it (config.POSITION_MAX_M).
+    north=st.floats(config.POSITION_MIN_M, config.POSITION_MAX_M, allow_nan=False),
+    down=st.floats(0, config.POSITION_MAX_M, allow_nan=False),
     ber=st.floats(0, 1, allow_nan=False),
     fps=st.floats(0.01, 60, allow_nan=False),
 )

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from umci.expr import MAX_LENGTH, compile_expr
+from umci.expr import MAX_DEPTH, MAX_LENGTH, compile_expr
 
 
 @pytest.mark.parametrize(
@@ -95,6 +95,29 @@ def test_no_builtins_reach_the_compiled_function() -> None:
     # The whitelist already refuses these names; the empty builtins are the second wall.
     function = compile_expr("m")
     assert function.__globals__["__builtins__"] == {}
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        # 498 unary minuses: deeper than Python's recursion limit allows the checks.
+        ("-" * 498 + "m", f"at most {MAX_DEPTH} levels deep"),
+        ("exp(" * 60 + "m" + ")" * 60, f"at most {MAX_DEPTH} levels deep"),
+        ("+".join(["m"] * 60), f"at most {MAX_DEPTH} levels deep"),
+        # An integer literal floats cannot hold (float() overflows).
+        ("0 * " + "9" * 450, "constant of 450 digits is too large"),
+        ("-" + "1" * 400 + " + m", "constant of 400 digits is too large"),
+    ],
+)
+def test_too_deep_or_too_large_is_a_value_error_not_a_crash(text: str, needle: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        compile_expr(text)
+
+
+def test_the_deepest_and_largest_allowed_still_compile() -> None:
+    assert compile_expr("-" * MAX_DEPTH + "m")(2.0) == 2.0
+    assert compile_expr("+".join(["m"] * 40))(1.0) == 40.0
+    assert compile_expr("1" + "0" * 300 + " * m")(0.0) == 0.0
 
 
 def test_huge_powers_overflow_at_once_instead_of_computing_big_integers() -> None:

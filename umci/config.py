@@ -22,7 +22,7 @@ import json
 import math
 import os
 import re
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
@@ -31,6 +31,7 @@ from typing import Annotated, Any
 import yaml
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     ValidationError,
@@ -42,6 +43,7 @@ from pydantic_core import ErrorDetails
 from umci import keys
 from umci.errors import ConfigError
 from umci.expr import compile_expr
+from umci.stack.orders import CM_PER_M, POSITION_LIMIT_CM
 
 #: The operator's address; ROVs have 1..14.
 OPERATOR_ADDRESS = 0
@@ -61,9 +63,42 @@ PACKAGED_SCENARIOS = ("twinbot", "merbots")
 #: The scenario ``umci swarm`` runs with no file.
 DEFAULT_SCENARIO = "twinbot"
 
-PositiveFloat = Annotated[float, Field(gt=0)]
-NonNegativeFloat = Annotated[float, Field(ge=0)]
-PositiveInt = Annotated[int, Field(gt=0)]
+
+def _not_a_flag(value: object) -> object:
+    """Refuse a boolean where a number belongs: pydantic's lax mode takes ``true`` as 1.
+
+    Only booleans: a number YAML reads as a string (``1e-6``, which YAML 1.1 does not
+    take for a float) still converts, as it always has.
+    """
+    if isinstance(value, bool):
+        raise ValueError("a number is needed here, not true or false")
+    return value
+
+
+# Numbers are never booleans and booleans never numbers (a strict bool refuses ``1``
+# and ``"yes"``; YAML has already read yes and no as booleans).
+Number = Annotated[float, BeforeValidator(_not_a_flag)]
+PositiveFloat = Annotated[float, BeforeValidator(_not_a_flag), Field(gt=0)]
+NonNegativeFloat = Annotated[float, BeforeValidator(_not_a_flag), Field(ge=0)]
+Integer = Annotated[int, BeforeValidator(_not_a_flag)]
+PositiveInt = Annotated[int, BeforeValidator(_not_a_flag), Field(gt=0)]
+Flag = Annotated[bool, Field(strict=True)]
+
+#: A pose must be one the wire can carry: a ROV's status and a GoTo hold each NED
+#: coordinate as an int16 of centimetres, so -327.68..327.67 m from the operator's
+#: modem is the site every scenario lives in (TWINBOT's ROVs are 150 m out). Beyond
+#: it a ROV could not report where it is, and 1e308 m overflows the channel models.
+POSITION_MIN_M = POSITION_LIMIT_CM[0] / CM_PER_M
+POSITION_MAX_M = POSITION_LIMIT_CM[1] / CM_PER_M
+#: Headings are degrees; one turn either way covers every way of writing one.
+HEADING_LIMIT_DEG = 360.0
+#: A camera's side in pixels: DEBT's header carries up to 4096 (12 bits of width - 1),
+#: and below 16 pixels the wavelet has no level to decompose.
+CAMERA_MIN_PX = 16
+CAMERA_MAX_PX = 4096
+CameraSide = Annotated[int, BeforeValidator(_not_a_flag), Field(ge=CAMERA_MIN_PX, le=CAMERA_MAX_PX)]
+#: More frames a second than a camera delivers would only spin the ROV's pipeline.
+CAMERA_MAX_FPS = 60.0
 
 
 class Medium(str, enum.Enum):
@@ -126,13 +161,15 @@ class ModemModel(_Model):
     ber: float | str = 0.0
     #: 2048 B is the original simulator's default TX FIFO.
     tx_fifo_bytes: PositiveInt = 2048
-    half_duplex: bool = True
+    half_duplex: Flag = True
     #: Largest frame payload: the frame's length byte.
-    mtu_bytes: Annotated[int, Field(ge=1, le=MAX_MTU_BYTES)] = MAX_MTU_BYTES
+    mtu_bytes: Annotated[int, BeforeValidator(_not_a_flag), Field(ge=1, le=MAX_MTU_BYTES)] = (
+        MAX_MTU_BYTES
+    )
     #: The device does its own medium access (EvoLogics), so UMCI's TDMA only paces it.
-    own_mac: bool = False
+    own_mac: Flag = False
     #: Bytes the modem needs after each packet and sends with it (the S100's CR LF).
-    terminator_bytes: Annotated[int, Field(ge=0, le=8)] = 0
+    terminator_bytes: Annotated[int, BeforeValidator(_not_a_flag), Field(ge=0, le=8)] = 0
     #: Water turbidity (NTU): shortens an optical link's range (see effective_max_range_m).
     turbidity_ntu: NonNegativeFloat = 0.0
     #: The rate its driver feeds it a packet over the serial line, when the modem sends
@@ -297,10 +334,30 @@ class Pose(_Model):
     until a simulated vehicle publishes where it really is.
     """
 
-    north_m: float = 0.0
-    east_m: float = 0.0
-    down_m: float = 0.0
-    yaw_deg: float = 0.0
+    north_m: Number = 0.0
+    east_m: Number = 0.0
+    down_m: Number = 0.0
+    yaw_deg: Number = 0.0
+
+    @field_validator("north_m", "east_m", "down_m")
+    @classmethod
+    def _on_site(cls, value: float) -> float:
+        """A position the status and GoTo can carry (see :data:`POSITION_MIN_M`)."""
+        if not POSITION_MIN_M <= value <= POSITION_MAX_M:
+            raise ValueError(
+                f"must be within {POSITION_MIN_M:g}..{POSITION_MAX_M:g} m of the operator's "
+                f"modem: a status and a GoTo carry positions as int16 centimetres"
+            )
+        return value
+
+    @field_validator("yaw_deg")
+    @classmethod
+    def _one_turn(cls, value: float) -> float:
+        if not -HEADING_LIMIT_DEG <= value <= HEADING_LIMIT_DEG:
+            raise ValueError(
+                f"must be within -{HEADING_LIMIT_DEG:g}..{HEADING_LIMIT_DEG:g} degrees"
+            )
+        return value
 
     def distance_to(self, other: Pose) -> float:
         """Straight-line distance in metres, as the channel models use it."""
@@ -321,10 +378,10 @@ class Vehicle(_Model):
     #: A pymavlink connection string.
     mavlink: str
     #: Whether ``umci swarm`` starts a simulated vehicle behind ``mavlink``.
-    simulated: bool = True
+    simulated: Flag = True
     #: Fly GoTo orders in ArduSub's GUIDED mode; false: with UMCI's position controller
     #: over MANUAL_CONTROL (for a vehicle without a position estimate ArduSub trusts).
-    guided: bool = True
+    guided: Flag = True
 
     @field_validator("mavlink")
     @classmethod
@@ -347,9 +404,9 @@ class Camera(_Model):
 
     #: ``sim``, a device index, a file path or a URL.
     source: int | str = "sim"
-    width: PositiveInt = 320
-    height: PositiveInt = 240
-    fps: PositiveFloat = 1.0
+    width: CameraSide = 320
+    height: CameraSide = 240
+    fps: Annotated[float, BeforeValidator(_not_a_flag), Field(gt=0, le=CAMERA_MAX_FPS)] = 1.0
 
     @field_validator("source", mode="before")
     @classmethod
@@ -367,10 +424,10 @@ class Node(_Model):
 
     name: str
     #: 4 bits on the wire: 0 is the operator, 1..14 the ROVs, 15 broadcast.
-    address: int
+    address: Integer
     role: Role
     #: The ROV forwards traffic for the nodes below it (is master of a link).
-    relay: bool = False
+    relay: Flag = False
     description: str | None = None
     pose: Pose = Field(default_factory=Pose)
     vehicle: Vehicle | None = None
@@ -790,10 +847,17 @@ def _check_reaches_operator(
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
-    """Read and validate a scenario file; any problem raises :class:`ConfigError`."""
+    """Read and validate a scenario file; any problem raises :class:`ConfigError`.
+
+    Reads at most :data:`MAX_SCENARIO_BYTES` and one more byte, so a huge file (or
+    ``/dev/zero``) is refused without being read.
+    """
     file = Path(path)
     try:
-        text = file.read_text(encoding="utf-8")
+        with file.open("rb") as stream:
+            raw = stream.read(MAX_SCENARIO_BYTES + 1)
+        _check_size(len(raw), str(file))
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{file}: no such scenario file") from None
     except IsADirectoryError:
@@ -827,6 +891,7 @@ def load_default() -> Scenario:
 
 def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     """Validate scenario YAML ``text``; ``source`` names it in error messages."""
+    _check_size(len(text.encode("utf-8", errors="surrogatepass")), source)
     data = _load_yaml(text, source)
     try:
         return Scenario.model_validate(data)
@@ -879,10 +944,150 @@ def _dumper() -> type[yaml.SafeDumper]:
     return Dumper
 
 
+# ---------------------------------------------------------------------------------------
+# The YAML loader, bounded
+#
+# A scenario is a page of YAML: the shipped ones are 1.9 and 4.2 KB, about 150 YAML
+# nodes, 4 levels deep, with no alias. A file from anyone must not cost more than a
+# page does, whatever it holds, so the loader refuses (one line, FILE:LINE) what no
+# scenario needs: a billion-laughs file of nested aliases (2 KB that expand to 10^8
+# nodes, which every later step -- validation, the error report -- would walk), a
+# nesting deep enough to exhaust the composer's recursion, an integer too long for
+# int() to convert in reasonable time, and a duplicated key (PyYAML lets the last one
+# win silently).
+
+#: Largest scenario file: fifteen times the largest shipped one.
+MAX_SCENARIO_BYTES = 64 * 1024
+#: Most aliases (``*name``) in a file: enough to share a pose or a modem entry.
+MAX_ALIASES = 32
+#: Most YAML nodes once every alias is expanded (what validation walks): the largest
+#: shipped scenario has about 150.
+MAX_YAML_NODES = 10_000
+#: Deepest nesting of mappings and sequences (a scenario needs 4).
+MAX_YAML_DEPTH = 32
+#: Longest integer, in characters: no field takes more than a few digits, and
+#: int() on thousands of them is slow or refused.
+MAX_INT_CHARS = 40
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def _check_size(size: int, source: str) -> None:
+    if size > MAX_SCENARIO_BYTES:
+        raise ConfigError(
+            f"{source}: larger than {MAX_SCENARIO_BYTES // 1024} KiB: a scenario file is a "
+            f"page of YAML (the shipped ones are under 5 KB)"
+        )
+
+
+class _RefusedYaml(yaml.YAMLError):
+    """YAML that parses but goes beyond the limits of a scenario file, at ``mark``."""
+
+    def __init__(self, problem: str, mark: Any) -> None:
+        super().__init__(problem)
+        self.problem = problem
+        self.mark = mark
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with the limits above, checked while the file is composed.
+
+    The expanded size of every node is counted as it is composed (an alias costs
+    what it stands for), so a bomb stops at the first level that goes past
+    :data:`MAX_YAML_NODES`, after a few thousand nodes of work.
+    """
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+        #: Expanded size of each composed node, by id: nodes live as long as the loader.
+        self._sizes: dict[int, int] = {}
+
+    def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
+        event = self.peek_event()  # type: ignore[no-untyped-call]
+        if isinstance(event, yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_ALIASES:
+                raise _RefusedYaml(
+                    f"more than {MAX_ALIASES} aliases (*{event.anchor}): a scenario "
+                    f"needs few, and nested ones can expand beyond any size",
+                    event.start_mark,
+                )
+        elif self._depth >= MAX_YAML_DEPTH:
+            raise _RefusedYaml(
+                f"nested more than {MAX_YAML_DEPTH} levels deep: a scenario needs 4",
+                event.start_mark,
+            )
+        self._depth += 1
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        if node is None:
+            return None
+        size = self._sizes.get(id(node))
+        if size is None:
+            size = 1 + sum(self._sizes.get(id(child), 1) for child in _children(node))
+            self._sizes[id(node)] = size
+        if size > MAX_YAML_NODES:
+            raise _RefusedYaml(
+                f"more than {MAX_YAML_NODES} values once its aliases are expanded: a "
+                f"scenario has a few hundred",
+                node.start_mark,
+            )
+        return node
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        """A mapping whose explicit keys are unique (a merge ``<<`` may still override)."""
+        seen: dict[object, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == _MERGE_TAG:
+                continue
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                first = seen.setdefault(key, key_node.start_mark.line + 1)
+            except TypeError:
+                continue  # unhashable: the base constructor reports it
+            if first != key_node.start_mark.line + 1:
+                raise _RefusedYaml(
+                    f"duplicate key {_show(key)} (first on line {first}): a key may appear "
+                    f"only once in a mapping",
+                    key_node.start_mark,
+                )
+        mapping: dict[Any, Any] = super().construct_mapping(node, deep=deep)
+        return mapping
+
+    def construct_bounded_int(self, node: yaml.ScalarNode) -> int:
+        """An integer, unless its text is too long for any field."""
+        text = str(node.value)
+        if len(text) > MAX_INT_CHARS:
+            raise _RefusedYaml(
+                f"an integer of {len(text)} characters: no field takes more than {MAX_INT_CHARS}",
+                node.start_mark,
+            )
+        return self.construct_yaml_int(node)
+
+
+_ScenarioLoader.add_constructor("tag:yaml.org,2002:int", _ScenarioLoader.construct_bounded_int)
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [part for pair in node.value for part in pair]
+    return []
+
+
 def _load_yaml(text: str, source: str) -> dict[str, Any]:
     """Parse YAML into the mapping a scenario is, or raise a one-line ConfigError."""
+    loader = _ScenarioLoader(text)
     try:
-        data = yaml.safe_load(text)
+        data = loader.get_single_data()
+    except _RefusedYaml as exc:
+        where = f"{source}:{exc.mark.line + 1}" if exc.mark else source
+        raise ConfigError(f"{where}: {exc.problem}") from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
@@ -890,6 +1095,8 @@ def _load_yaml(text: str, source: str) -> dict[str, Any]:
         raise ConfigError(f"{where}: YAML syntax error: {problem}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{source}: YAML error: {exc}") from None
+    finally:
+        loader.dispose()
     if not isinstance(data, dict):
         raise ConfigError(
             f"{source}:1: a scenario must be a mapping with swarm, modems, nodes and links "
@@ -904,7 +1111,7 @@ def _load_yaml(text: str, source: str) -> dict[str, Any]:
 
 def _report(exc: ValidationError, data: dict[str, Any], text: str, source: str) -> str:
     """One line per problem, in pydantic's order, without repeats."""
-    root = yaml.compose(text, Loader=yaml.SafeLoader)
+    root = yaml.compose(text, Loader=_ScenarioLoader)
     lines = [_report_line(error, data, root, source) for error in exc.errors()]
     return "\n".join(dict.fromkeys(lines))
 
@@ -1017,7 +1224,74 @@ def _child(node: yaml.Node, part: str | int) -> tuple[int, yaml.Node] | None:
     return None
 
 
+#: Longest value shown in an error report.
+_SHOW_CHARS = 60
+
+
 def _show(value: object) -> str:
-    """A value as a short, single-line string, spelt as in JSON (and so YAML): ``false``."""
-    text = json.dumps(value, default=str, ensure_ascii=False)
-    return text if len(text) <= 60 else text[:57] + "..."
+    """A value as a short, single-line string, spelt as in JSON (and so YAML): ``false``.
+
+    Only the start of the value is spelt out: a value can hold millions of items (an
+    expanded alias), and the report shows 60 characters of it.
+    """
+    text = _json_prefix(value, _SHOW_CHARS + 1)
+    return text if len(text) <= _SHOW_CHARS else text[: _SHOW_CHARS - 3] + "..."
+
+
+class _Punctuation(str):
+    """A piece of JSON between values (``, ``, ``]``), as opposed to a string value."""
+
+
+def _json_prefix(value: object, limit: int) -> str:
+    """At least the first ``limit`` characters of ``value`` in JSON (all of it if shorter).
+
+    Walks containers with a stack of iterators, so neither the size nor the depth of
+    the value matters beyond the part shown.
+    """
+    pieces: list[str] = []
+    size = 0
+    stack: list[Iterator[object]] = [iter((value,))]
+    while stack and size < limit:
+        item = next(stack[-1], stack)  # the stack itself marks the end of an iterator
+        if item is stack:
+            stack.pop()
+            continue
+        if isinstance(item, _Punctuation):
+            piece = str(item)
+        elif isinstance(item, dict):
+            piece = "{"
+            stack.append(_mapping_pieces(item, limit))
+        elif isinstance(item, (list, tuple)):
+            piece = "["
+            stack.append(_sequence_pieces(item))
+        else:
+            piece = _json_scalar(item, limit)
+        pieces.append(piece)
+        size += len(piece)
+    return "".join(pieces)
+
+
+def _sequence_pieces(items: Sequence[object]) -> Iterator[object]:
+    for index, item in enumerate(items):
+        if index:
+            yield _Punctuation(", ")
+        yield item
+    yield _Punctuation("]")
+
+
+def _mapping_pieces(items: Mapping[object, object], limit: int) -> Iterator[object]:
+    for index, (key, item) in enumerate(items.items()):
+        name = key if isinstance(key, str) else str(key)
+        yield _Punctuation((", " if index else "") + _json_scalar(name, limit) + ": ")
+        yield item
+    yield _Punctuation("}")
+
+
+def _json_scalar(value: object, limit: int) -> str:
+    """One scalar in JSON, cut to about ``limit`` characters before it is spelt."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 4 * limit:
+        return "an integer of more than 60 digits"  # str() of thousands is slow or refused
+    if value is None or isinstance(value, (bool, int, float)):
+        return json.dumps(value)
+    text = value if isinstance(value, str) else str(value)
+    return json.dumps(text[:limit], ensure_ascii=False)

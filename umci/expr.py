@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ast
 import math
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from types import MappingProxyType
 
@@ -36,6 +37,11 @@ _USE = "use numbers, the variables, + - * / **, parentheses and " + ", ".join(FU
 
 #: Longest accepted expression text: far more than a bit error rate model needs.
 MAX_LENGTH = 500
+#: Deepest accepted syntax tree. The checks and the compiler recurse once or more per
+#: level, and 500 characters of unary minuses (``----...1``) are 500 levels: past
+#: Python's recursion limit. A model like ``1e-6 + 2e-8*m + 3e-10*m**2`` is 5 deep, and
+#: a sum of 40 terms about 40.
+MAX_DEPTH = 50
 
 #: Names the compiled function uses for float() and math.pow. They cannot clash with
 #: a user's names: names outside the whitelist are rejected before compiling.
@@ -64,8 +70,32 @@ def compile_expr(text: str, variables: Sequence[str] = ("m",)) -> Callable[..., 
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise ValueError(f"invalid expression syntax at column {exc.offset}: {exc.msg}") from None
+    except RecursionError:  # the parser's own limit, in case it comes before ours
+        raise ValueError(f"an expression must be at most {MAX_DEPTH} levels deep") from None
+    _check_depth(tree.body)
     _check(tree.body, names)
     return _to_function(_floats_only(tree.body), names)
+
+
+def _check_depth(body: ast.expr) -> None:
+    """Raise ``ValueError`` if the tree is deeper than :data:`MAX_DEPTH` (without recursing)."""
+    level: list[ast.AST] = [body]
+    for depth in range(MAX_DEPTH + 1):
+        # Expressions only: an operator or a name's context is not a level of nesting.
+        level = [
+            child
+            for node in level
+            for child in ast.iter_child_nodes(node)
+            if isinstance(child, ast.expr)
+        ]
+        if not level:
+            return
+        if depth == MAX_DEPTH:
+            break
+    raise ValueError(
+        f"an expression must be at most {MAX_DEPTH} levels deep (operators, calls and "
+        f"parentheses nested inside each other)"
+    )
 
 
 def _check(node: ast.expr, variables: tuple[str, ...]) -> None:
@@ -77,6 +107,12 @@ def _check(node: ast.expr, variables: tuple[str, ...]) -> None:
     if isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
             raise ValueError(f"constant {node.value!r} is not allowed: only numbers are")
+        if isinstance(node.value, int) and abs(node.value) > sys.float_info.max:
+            # The compiled function computes in floats, which cannot hold it.
+            raise ValueError(
+                f"constant of {len(str(abs(node.value)))} digits is too large: numbers "
+                f"must be below {sys.float_info.max:.3g}"
+            )
     elif isinstance(node, ast.Name):
         if node.id not in variables:
             hint = " (a function must be called)" if node.id in FUNCTIONS else ""

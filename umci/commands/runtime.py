@@ -187,6 +187,7 @@ def _logging() -> None:
 
 def run_router(args: argparse.Namespace) -> int:
     """Run the router until stopped."""
+    from umci.runtime.swarm import ROUTER_READY
     from umci.runtime.zsession import open_session
 
     _logging()
@@ -196,7 +197,7 @@ def run_router(args: argparse.Namespace) -> int:
         "router", listen=listen, connect=args.connect, config_file=args.zenoh_config
     )
     log.info("router listening on %s", ", ".join(listen))
-    print(f"umci router: listening on {', '.join(listen)}", flush=True)
+    print(f"{ROUTER_READY} {', '.join(listen)}", flush=True)  # what umci swarm waits for
     try:
         stop.wait()
     finally:
@@ -246,7 +247,9 @@ def run_link_sim(args: argparse.Namespace) -> int:
     plugin = _run_device(
         args,
         "umci link sim",
-        lambda session, scenario, link: SimLink(session, scenario.swarm, args.node, link.name),
+        lambda session, scenario, link: SimLink(
+            session, scenario.swarm, args.node, link.name, scenario.modem_of(link.name)
+        ),
     )
     print(f"umci link sim: stopped ({plugin.state()})", file=sys.stderr)
     return 0
@@ -395,11 +398,12 @@ def run_swarm(args: argparse.Namespace) -> int:
     scenario = config.load_scenario(path)
     stop = _stop_on_signals()
     swarm = Swarm(scenario, path, args.listen, logs, emulated=args.modems == "emulated")
-    print(f"umci swarm: {scenario.swarm}, {len(swarm.children)} processes, router on "
-          f"{args.listen}, logs in {logs}", file=sys.stderr, flush=True)  # fmt: skip
-    swarm.start()
-    deadline = None if args.duration is None else time.monotonic() + args.duration
     try:
+        # A router that cannot listen raises here, one line, before any other child.
+        swarm.start()
+        print(f"umci swarm: {scenario.swarm}, {len(swarm.children)} processes, router on "
+              f"{args.listen}, logs in {logs}", file=sys.stderr, flush=True)  # fmt: skip
+        deadline = None if args.duration is None else time.monotonic() + args.duration
         with _live_table(swarm) as refresh:
             shown = 0.0
             while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
@@ -573,15 +577,13 @@ def run_link_s100(args: argparse.Namespace) -> int:
 def run_emu_s100(args: argparse.Namespace) -> int:
     """Run an S100 emulator until stopped."""
     from umci.links.emulator import S100Emulator
+    from umci.runtime.untrusted import max_transmission_bytes
 
-    _run_device(
-        args,
-        "umci modem-emu s100",
-        lambda session, scenario, link: S100Emulator(
-            session, scenario.swarm, args.node, link.name, args.pty
-        ),
-        f" at {args.pty}",
-    )
+    def make(session: Any, scenario: config.Scenario, link: config.Link) -> S100Emulator:
+        most = max_transmission_bytes(scenario.modem_of(link.name))
+        return S100Emulator(session, scenario.swarm, args.node, link.name, args.pty, most)
+
+    _run_device(args, "umci modem-emu s100", make, f" at {args.pty}")
     return 0
 
 
@@ -604,10 +606,12 @@ def run_emu_s2cr(args: argparse.Namespace) -> int:
     """Run an S2CR emulator until stopped."""
     from umci.links.emulator import S2crEmulator
     from umci.links.s2cr import modem_address
+    from umci.runtime.untrusted import max_transmission_bytes
 
     def make(session: Any, scenario: config.Scenario, link: config.Link) -> S2crEmulator:
         return S2crEmulator(
             session, scenario.swarm, args.node, link.name, args.pty,
+            max_transmission_bytes(scenario.modem_of(link.name)),
             address=modem_address(scenario.node(args.node).address),
             bit_rate_bps=scenario.modem_of(link.name).bit_rate_bps,
         )  # fmt: skip

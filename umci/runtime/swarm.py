@@ -11,16 +11,38 @@ ROV's statuses and images, every link plugin's state. A live table shows them; a
 the end (``--duration``, Ctrl-C or SIGTERM) every child is stopped, none is left
 behind, and the report is printed in the schema of ``umci sim`` (the fields real
 time can fill, the links' figures from the channel service).
+
+Children die with their supervisor, however it dies. They run in a process group of
+their own, led by a *keeper*: a shell that waits on a pipe from the supervisor and,
+when the pipe closes (the kernel closes it when the supervisor exits, even by
+``kill -9``), kills the whole group, so a process a child started goes too. On Linux
+each child also gets a parent-death signal (``PR_SET_PDEATHSIG``), so it is killed
+the moment the supervisor goes, without waiting for the keeper. A normal stop kills
+the group after the children's orderly SIGTERM. The group also keeps Ctrl-C at the
+terminal to the supervisor, which then stops the children in order (the nodes
+before the channel service and the router), rather than to every process at once.
+
+The router starts first and alone: a swarm whose router cannot listen (the port of
+another swarm) stops with one line before any other child could join that other
+swarm under the same keys.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import errno
+import logging
+import math
 import os
+import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,8 +51,11 @@ import zenoh
 
 from umci import keys
 from umci.config import Medium, Scenario
+from umci.errors import DecodeError, UmciError
 from umci.runtime import messages
+from umci.runtime.untrusted import Refusals
 from umci.runtime.zsession import open_session
+from umci.simnet.report import StatusTimes
 
 #: A child that dies in its first minute is started again after 0.2 s, then 0.4,
 #: 0.8 ... up to 30 s; one that had run longer (a crash, not a crash loop) at once.
@@ -42,6 +67,21 @@ HEALTHY_S = 60.0
 STOP_TIMEOUT_S = 10.0
 #: How long the report waits for the channel service's figures.
 STATS_TIMEOUT_S = 5.0
+#: How long the router may take to listen before the swarm gives up (it takes about
+#: a second: the interpreter, then Zenoh).
+ROUTER_START_TIMEOUT_S = 30.0
+#: What ``umci router`` prints once it listens; the swarm waits for it in its log.
+ROUTER_READY = "umci router: listening on"
+#: The largest status, image or state sample the swarm reads: an image (the largest,
+#: with its DEBT bytes and PNG) is tens of kilobytes; more is not one of the nodes'.
+MAX_SAMPLE_BYTES = 1 << 20
+#: The keeper (see the module's docstring): reads its standard input, the pipe from
+#: the supervisor, until it closes, then kills its own process group.
+KEEPER = ["/bin/sh", "-c", "read line; kill -s KILL 0"]
+#: Linux's prctl option that asks for a signal when the parent thread exits.
+PR_SET_PDEATHSIG = 1
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -62,8 +102,9 @@ class Child:
 class RovSeen:
     """What the swarm's own session saw of one ROV."""
 
-    statuses: list[float] = field(default_factory=list)
-    last: dict[str, Any] = field(default_factory=dict)
+    statuses: StatusTimes = field(default_factory=StatusTimes)
+    #: Where its last status put it (north, east, down), when it said.
+    position: tuple[float, float, float] | None = None
     images: int = 0
     image_bytes: int = 0
 
@@ -131,19 +172,42 @@ class Swarm:
             )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
         self.plugins: dict[str, dict[str, Any]] = {}
+        #: The plugins a state may come from: ``<link>/<node>`` of the scenario's links.
+        self.plugin_names = {
+            f"{link.name}/{node}" for link in scenario.links for node in link.nodes
+        }
         self.channel: dict[str, Any] = {}
+        self.refused = Refusals(log)
         self._lock = threading.Lock()
         self._session: zenoh.Session | None = None
+        self._keeper: subprocess.Popen[bytes] | None = None
+        #: The process groups the children were started in (a new one if the keeper died).
+        self._groups: list[int] = []
         self.started = time.monotonic()
+        #: When the swarm stopped listening to the keys: the end of the report's run.
+        self.stopped: float | None = None
         self.cpu_s = 0.0
 
     # --- processes ---------------------------------------------------------------------
 
     def start(self) -> None:
-        """Start every child, the router first (the others wait for it anyway)."""
+        """Start every child, the router first and alone: the others start once it listens.
+
+        Raises :class:`UmciError` (one line) when the router cannot listen, with no
+        other child started and the router stopped.
+        """
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        for child in self.children:
+        check_endpoint_free(self.endpoint)
+        router, *others = self.children
+        self.started = time.monotonic()
+        self._start_router(router)
+        for child in others:
             self._spawn(child)
+        self.listen()
+
+    def listen(self) -> None:
+        """Subscribe to the ROVs' statuses and images and the plugins' states (what the
+        live table and the report show)."""
         swarm = self.scenario.swarm
         self._session = open_session(connect=[self.endpoint])
         self._subscribers = [
@@ -156,12 +220,73 @@ class Swarm:
             self._session.declare_subscriber(keys.gpli_all(swarm), self._on_gpli),
         ]
 
+    def _start_router(self, router: Child) -> None:
+        """Spawn the router and wait until its log says it listens; if it exits first
+        (or never listens), stop it and raise with its last words."""
+        offset = router.log.stat().st_size if router.log.exists() else 0
+        self._spawn(router)
+        assert router.proc is not None
+        deadline = time.monotonic() + ROUTER_START_TIMEOUT_S
+        while time.monotonic() < deadline:
+            said = _read_from(router.log, offset)
+            if ROUTER_READY in said:
+                return
+            if router.proc.poll() is not None:
+                self._kill_group()
+                last = said.strip().splitlines()[-1:] or ["(nothing in its log)"]
+                raise UmciError(
+                    f"the router exited ({router.proc.returncode}) instead of listening on "
+                    f"{self.endpoint}: {_shorten(last[0])}"
+                )
+            time.sleep(0.05)
+        self._kill_group()
+        raise UmciError(
+            f"the router did not listen on {self.endpoint} within "
+            f"{ROUTER_START_TIMEOUT_S:g} s; see {router.log}"
+        )
+
     def _spawn(self, child: Child) -> None:
         out = child.log.open("ab")
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        child.proc = subprocess.Popen(child.args, stdout=out, stderr=subprocess.STDOUT, env=env)
+        child.proc = subprocess.Popen(
+            child.args,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=env,
+            # Only setpgid and prctl run between fork and exec (glibc's malloc is
+            # fork-safe, so the Zenoh threads of this process cannot deadlock them).
+            preexec_fn=_in_group(self._group(), os.getpid()),
+        )
         out.close()
         child.started = time.monotonic()
+
+    def _group(self) -> int:
+        """The children's process group: the keeper's, started on first use (or again,
+        should it have died, in a new group)."""
+        if self._keeper is None or self._keeper.poll() is not None:
+            self._keeper = subprocess.Popen(
+                KEEPER,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                preexec_fn=os.setpgrp,
+            )
+            self._groups.append(self._keeper.pid)
+        return self._keeper.pid
+
+    def _kill_group(self) -> None:
+        """Kill what is left in the children's groups (what the children started too),
+        the keeper with it, and reap the keeper and the children."""
+        for group in self._groups:
+            with contextlib.suppress(ProcessLookupError):  # every member is gone already
+                os.killpg(group, signal.SIGKILL)
+        for proc in [self._keeper, *(c.proc for c in self.children)]:
+            if proc is not None:
+                proc.wait()
+        if self._keeper is not None and self._keeper.stdin is not None:
+            self._keeper.stdin.close()
+        self._keeper = None
+        self._groups = []
 
     def supervise(self) -> list[str]:
         """Restart the children that died; what happened, for the log."""
@@ -185,12 +310,15 @@ class Swarm:
         return notes
 
     def stop(self) -> None:
-        """Stop every child: SIGTERM, then SIGKILL for those still running."""
+        """Stop every child: SIGTERM, then SIGKILL for those still running, then the
+        whole process group (whatever a child started, and the keeper)."""
         self.cpu_s = sum(cpu_seconds(c.proc.pid) for c in self.children if c.proc is not None)
         if self._session is not None:
             self.channel = self._channel_report(self._session)
             self._session.close()
             self._session = None
+        if self.stopped is None:
+            self.stopped = time.monotonic()
         running = [
             c.proc for c in reversed(self.children) if c.proc is not None and c.proc.poll() is None
         ]
@@ -203,6 +331,7 @@ class Swarm:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+        self._kill_group()
 
     # --- what the keys say -------------------------------------------------------------
 
@@ -210,31 +339,58 @@ class Swarm:
         parsed = keys.parse(str(sample.key_expr))
         if parsed is None or parsed.addr not in self.rovs:
             return
-        status = messages.unpack(sample.payload.to_bytes())
+        status = self._map(sample, "status")
+        if status is None:
+            return
+        position = tuple(status.get(axis) for axis in ("x_m", "y_m", "z_m"))
         with self._lock:
             seen = self.rovs[parsed.addr]
-            seen.statuses.append(time.monotonic())
-            seen.last = status
+            seen.statuses.add(time.monotonic())
+            if all(_is_number(v) for v in position):
+                seen.position = position  # type: ignore[assignment]
 
     def _on_image(self, sample: zenoh.Sample) -> None:
         parsed = keys.parse(str(sample.key_expr))
         if parsed is None or parsed.addr not in self.rovs:
             return
-        image = messages.unpack(sample.payload.to_bytes())
-        if image.get("complete"):
+        image = self._map(sample, "image")
+        if image is not None and image.get("complete") is True:
+            data = image.get("debt")
             with self._lock:
                 seen = self.rovs[parsed.addr]
                 seen.images += 1
-                seen.image_bytes += len(image.get("debt") or b"")
+                seen.image_bytes += len(data) if isinstance(data, bytes) else 0
 
     def _on_gpli(self, sample: zenoh.Sample) -> None:
         parsed = keys.parse(str(sample.key_expr))
         if parsed is None or parsed.stream is not keys.GpliStream.STATE:
             return
-        with self._lock:
-            self.plugins[f"{parsed.link}/{parsed.node}"] = messages.unpack(
-                sample.payload.to_bytes()
-            )
+        plugin = f"{parsed.link}/{parsed.node}"
+        if plugin not in self.plugin_names:
+            self.refused.refuse("state_unknown", "a state of no plugin of the scenario")
+            return
+        state = self._map(sample, "state")
+        if state is not None:
+            with self._lock:
+                self.plugins[plugin] = state
+
+    def _map(self, sample: zenoh.Sample, kind: str) -> dict[str, Any] | None:
+        """A sample's msgpack map, or None (refused as ``<kind>_invalid``): anyone on the
+        router can put on these keys, and a callback that raised would lose the rest of
+        the sample's work while a garbage field would break the live table."""
+        data = sample.payload.to_bytes()
+        if len(data) > MAX_SAMPLE_BYTES:
+            self.refused.refuse(f"{kind}_too_large", f"{len(data)} bytes")
+            return None
+        try:
+            value = messages.unpack(data)
+        except DecodeError as exc:
+            self.refused.refuse(f"{kind}_invalid", str(exc))
+            return None
+        if not isinstance(value, dict):
+            self.refused.refuse(f"{kind}_invalid", f"a {type(value).__name__}, not a map")
+            return None
+        return value
 
     def _channel_report(self, session: zenoh.Session) -> dict[str, Any]:
         """The channel service's traffic figures (empty when it does not answer)."""
@@ -253,16 +409,14 @@ class Swarm:
         with self._lock:
             for rov in self.scenario.rovs:
                 seen = self.rovs[rov.address]
-                age = now - seen.statuses[-1] if seen.statuses else None
+                age = now - seen.statuses.last if seen.statuses.count else None
                 rows.append(
                     {
                         "rov": rov.name,
                         "hops": self.scenario.hops(rov.name),
-                        "statuses": len(seen.statuses),
+                        "statuses": seen.statuses.count,
                         "last_status_s": None if age is None else round(age, 1),
-                        "position": None
-                        if not seen.last
-                        else (seen.last.get("x_m"), seen.last.get("y_m"), seen.last.get("z_m")),
+                        "position": seen.position,
                         "images": seen.images,
                     }
                 )
@@ -270,18 +424,17 @@ class Swarm:
 
     def report(self) -> dict[str, Any]:
         """The run in the schema of ``umci sim``, for what real time can fill."""
-        duration = time.monotonic() - self.started
+        end = self.stopped if self.stopped is not None else time.monotonic()
+        duration = end - self.started
         # Rates over the time traffic flowed (the children take a few seconds to start).
         traffic = self.channel.get("duration_s") or duration
         with self._lock:
             rovs = {}
             for rov in self.scenario.rovs:
                 seen = self.rovs[rov.address]
-                gaps = [b - a for a, b in zip(seen.statuses, seen.statuses[1:], strict=False)]
                 rovs[rov.name] = {
                     "hops": self.scenario.hops(rov.name),
-                    "status_interval_s_mean": round(sum(gaps) / len(gaps), 3) if gaps else 0.0,
-                    "status_interval_s_max": round(max(gaps, default=0.0), 3),
+                    **seen.statuses.intervals(self.started, end),
                     "image_goodput_bps": round(seen.image_bytes * 8 / traffic, 2),
                     "images_delivered": seen.images,
                 }
@@ -302,11 +455,91 @@ class Swarm:
         }
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _device(scenario: Scenario, link: str) -> str:
     """The plugin that drives a link's emulated modems: RF is an S100, acoustic an S2CR;
     optical links (no serial modem of their own here) stay simulated."""
     medium = scenario.modem_of(link).medium
     return {Medium.RF: "s100", Medium.ACOUSTIC: "s2cr"}.get(medium, "sim")
+
+
+def _in_group(group: int, supervisor: int) -> Callable[[], None]:
+    """What a child runs before its program: join ``group``, and on Linux ask to be
+    killed when the supervisor goes.
+
+    The signal comes when the thread that started the child exits: the swarm starts
+    and restarts its children from its main thread only. A supervisor that died
+    before the request (a child's parent is then no longer ``supervisor``) means the
+    child kills itself at once.
+    """
+    prctl = _prctl()
+
+    def setup() -> None:
+        os.setpgid(0, group)
+        if prctl is not None:
+            prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+            if os.getppid() != supervisor:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+    return setup
+
+
+def _prctl() -> Callable[[int, int], int] | None:
+    """libc's prctl on Linux, looked up before a fork (None elsewhere)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        function: Callable[[int, int], int] = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    return function
+
+
+#: A Zenoh TCP or UDP endpoint, ``tcp/HOST:PORT`` (an IPv6 host in brackets).
+_ENDPOINT = re.compile(r"^(?P<proto>tcp|udp)/\[?(?P<host>[^\]]*?)\]?:(?P<port>\d{1,5})$")
+
+
+def check_endpoint_free(endpoint: str) -> None:
+    """Raise :class:`UmciError` if nothing can listen on ``endpoint`` (someone does).
+
+    Binds a socket there for a moment, as a listener would (address reuse on, so the
+    connections a previous run left in TIME_WAIT do not count). Endpoints of other
+    kinds are left to the router, whose early exit :meth:`Swarm.start` reports.
+    """
+    match = _ENDPOINT.match(endpoint.split("#", 1)[0])
+    if match is None:
+        return
+    kind = socket.SOCK_STREAM if match["proto"] == "tcp" else socket.SOCK_DGRAM
+    try:
+        family, _, _, _, address = socket.getaddrinfo(match["host"], int(match["port"]), type=kind)[
+            0
+        ]
+        with socket.socket(family, kind) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind(address)
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise UmciError(
+                f"cannot start the router: {endpoint} is in use (another swarm or router "
+                f"listens there); stop it or choose another --listen"
+            ) from None
+        raise UmciError(f"cannot start the router on {endpoint}: {exc.strerror or exc}") from None
+
+
+def _read_from(path: Path, offset: int) -> str:
+    try:
+        with path.open("rb") as log:
+            log.seek(offset)
+            return log.read().decode("utf-8", errors="replace")
+    except OSError:
+        return ""
+
+
+def _shorten(line: str, limit: int = 300) -> str:
+    return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 def cpu_seconds(pid: int) -> float:

@@ -7,7 +7,7 @@ the JSON schema is one.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -116,6 +116,51 @@ def run_header(
         "sim_seconds": round(duration, 3),
         "wall_seconds": round(wall_seconds, 3),
     }
+
+
+@dataclass
+class StatusTimes:
+    """When a ROV's statuses came, summed up as they come: constant memory, so that a
+    flood of statuses (anyone on a site's router can publish them) cannot grow it."""
+
+    count: int = 0
+    first: float = 0.0
+    last: float = 0.0
+    longest_gap: float = 0.0
+
+    def add(self, time: float) -> None:
+        if self.count:
+            self.longest_gap = max(self.longest_gap, time - self.last)
+        else:
+            self.first = time
+        self.last = time
+        self.count += 1
+
+    def intervals(self, start: float, end: float) -> dict[str, float]:
+        """The mean interval between the statuses, and the longest time without one.
+
+        The longest silence includes the one after the last status until ``end``, the
+        end of the run: a link that went quiet for good would otherwise show only the
+        gaps before it (a 95 s outage at the end of a run reported "max 14 s"). A ROV
+        never heard was silent the whole run, from ``start``. The time before the first
+        status is left out: every run starts with the nodes' start-up, which says
+        nothing of the link.
+        """
+        mean = (self.last - self.first) / (self.count - 1) if self.count > 1 else 0.0
+        silence = end - (self.last if self.count else start)
+        return {
+            "status_interval_s_mean": round(mean, 3),
+            "status_interval_s_max": round(max(self.longest_gap, silence, 0.0), 3),
+        }
+
+
+def status_intervals(times: Sequence[float], start: float, end: float) -> dict[str, float]:
+    """A ROV's status figures from its status times, the same in both runtimes
+    (:meth:`StatusTimes.intervals`)."""
+    summary = StatusTimes()
+    for time in times:
+        summary.add(time)
+    return summary.intervals(start, end)
 
 
 def direction_report(stats: DirectionStats, duration: float) -> dict[str, Any]:

@@ -19,7 +19,7 @@ from typing import Any
 from umci.config import Scenario
 from umci.errors import ConfigError
 from umci.simnet.channel import Channel, link_rng, mean_std
-from umci.simnet.report import Recorder, direction_report, run_header
+from umci.simnet.report import Recorder, direction_report, run_header, status_intervals
 from umci.simnet.rov import SimRov, node_position
 from umci.simnet.scheduler import Scheduler
 from umci.simnet.swarm_script import SwarmScript
@@ -188,12 +188,10 @@ class SwarmWorld:
         rovs = {}
         for rov in self.scenario.rovs:
             record = self.recorder.records[rov.name]
-            gaps = [b - a for a, b in zip(record.statuses, record.statuses[1:], strict=False)]
             delays = self.command_delays[rov.name]
             rovs[rov.name] = {
                 "hops": self.scenario.hops(rov.name),
-                "status_interval_s_mean": round(mean_std(gaps)[0], 3),
-                "status_interval_s_max": round(max(gaps, default=0.0), 3),
+                **status_intervals(record.statuses, 0.0, duration),
                 "status_interval_bound_s": round(self.bounds[rov.name], 3),
                 "status_interval_typical_s": round(self.typical[rov.name], 3),
                 "command_delay_ms_mean": round(mean_std(delays)[0] * 1000, 1),

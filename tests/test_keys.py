@@ -80,3 +80,62 @@ def test_wildcards() -> None:
     assert keys.gpli_all("twinbot") == "umci/twinbot/*/gpli/*/*"
     assert keys.alive("twinbot") == "umci/twinbot/*/alive"
     assert keys.rov_cmd_all("twinbot") == "umci/twinbot/rov/*/cmd/*"
+
+
+@pytest.mark.parametrize(
+    "chunk",
+    [
+        "\u00b2",  # a superscript two: str.isdigit() says yes, int() refuses
+        "5" * 5000,  # int() refuses past 4,300 digits
+        "\u0663",  # an Arabic-Indic three: int() takes it as 3
+        "\u06f3",  # the Persian three
+        "\uff13",  # a full-width three
+        "+3",
+        "-3",
+        " 3",
+        "3 ",
+        "3\n",
+        "03",  # one spelling per address: rov_status never writes a leading zero
+        "0",
+        "15",
+        "3.0",
+        "",
+    ],
+)
+def test_an_address_chunk_is_ascii_decimal_1_to_14_or_the_key_is_not_umcis(chunk: str) -> None:
+    """The key comes from the network: no chunk raises, none is read as another ROV."""
+    for tail in ("status", "image", "cmd/goto"):
+        assert keys.parse(f"umci/twinbot/rov/{chunk}/{tail}") is None
+
+
+@pytest.mark.parametrize("chunk", ["\u00b2", "5" * 5000, "\u0663", "+3", "03", "0", "15", ""])
+def test_parse_address(chunk: str) -> None:
+    assert keys.parse_address(chunk) is None
+    assert keys.parse_address("14") == 14
+
+
+def test_every_address_spelled_by_the_builders_parses_back() -> None:
+    for addr in range(1, 15):
+        parsed = keys.parse(keys.rov_cmd("twinbot", addr, keys.Command.ARM))
+        assert parsed is not None
+        assert parsed.addr == addr
+
+
+@pytest.mark.parametrize(
+    "key",
+    [
+        "umci/Twinbot/iv1/alive",  # no builder writes a name it would refuse
+        "umci/twinbot/iv1\n/alive",
+        "umci/twinbot/rov/alive",
+        "umci/twinbot/iv1/gpli/RF1/tx",
+        "umci/twinbot/simnet/rf1/i*v1/air",
+        "umci/twinbot/rov",
+    ],
+)
+def test_names_a_builder_would_refuse_are_not_parsed(key: str) -> None:
+    assert keys.parse(key) is None
+
+
+def test_a_trailing_newline_is_no_name() -> None:
+    with pytest.raises(ValueError, match="name"):
+        keys.check_name("iv1\n", "node name")

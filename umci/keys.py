@@ -42,6 +42,12 @@ NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_-]{0,31}$")
 #: Names reserved for the swarm-wide chunks that sit beside node names.
 RESERVED_NAMES = frozenset({"rov", "simnet"})
 
+#: A ROV's address as a key chunk: ASCII decimal digits only, no sign and no leading
+#: zero, so each address has one spelling (``str.isdigit`` and ``int`` would take
+#: ``"²"``, Arabic-Indic digits, ``"+3"``, ``"03"`` or 5,000 digits).
+ADDRESS_PATTERN = re.compile(r"[1-9][0-9]?")
+ROV_ADDRESSES = range(1, 15)
+
 
 class Command(str, enum.Enum):
     """Commands a client may send to the operator agent about one ROV."""
@@ -87,7 +93,7 @@ class WaterStream(str, enum.Enum):
 
 def check_name(name: str, what: str = "name") -> str:
     """Return ``name`` if it can be a key chunk, else raise ``ValueError`` saying why."""
-    if not NAME_PATTERN.match(name):
+    if NAME_PATTERN.fullmatch(name) is None:
         raise ValueError(
             f"{what} {name!r} must start with a lower-case letter and hold only a-z, 0-9, "
             "'_' or '-' (at most 32 characters), since it becomes part of Zenoh keys"
@@ -97,8 +103,21 @@ def check_name(name: str, what: str = "name") -> str:
     return name
 
 
+def _is_name(chunk: str) -> bool:
+    """Whether ``chunk`` can be a swarm, node or link name (see :func:`check_name`)."""
+    return NAME_PATTERN.fullmatch(chunk) is not None and chunk not in RESERVED_NAMES
+
+
+def parse_address(chunk: str) -> int | None:
+    """The ROV address a key chunk spells (``"1"`` to ``"14"``), or None."""
+    if ADDRESS_PATTERN.fullmatch(chunk) is None:
+        return None
+    addr = int(chunk)
+    return addr if addr in ROV_ADDRESSES else None
+
+
 def _address(addr: int) -> str:
-    if not 1 <= addr <= 14:
+    if addr not in ROV_ADDRESSES:
         raise ValueError(f"ROV address {addr} is not in 1..14")
     return str(addr)
 
@@ -231,38 +250,63 @@ class ParsedKey:
 
 
 def parse(key: str) -> ParsedKey | None:
-    """Tell what a concrete UMCI key is, or None when it is not one of UMCI's keys."""
+    """Tell what a concrete UMCI key is, or None when it is not one of UMCI's keys.
+
+    Only what the builders above can write is recognised: names that pass
+    :func:`check_name`, addresses spelled as :func:`rov_status` spells them. The key
+    comes from the network, so nothing in it may raise.
+    """
     parts = str(key).split("/")
-    if len(parts) < 3 or parts[0] != ROOT:
+    if len(parts) < 3 or parts[0] != ROOT or not _is_name(parts[1]):
         return None
     swarm, rest = parts[1], parts[2:]
-    if rest[0] == "rov" and len(rest) >= 3 and rest[1].isdigit():
-        addr = int(rest[1])
-        if not 1 <= addr <= 14:
-            return None
-        tail = rest[2:]
-        if tail == ["status"]:
-            return ParsedKey(KeyKind.ROV_STATUS, swarm, addr=addr)
-        if tail == ["image"]:
-            return ParsedKey(KeyKind.ROV_IMAGE, swarm, addr=addr)
-        if len(tail) == 2 and tail[0] == "cmd" and tail[1] in Command._value2member_map_:
-            return ParsedKey(KeyKind.ROV_CMD, swarm, addr=addr, command=Command(tail[1]))
-        return None
+    if rest[0] == "rov":
+        return _parse_rov(swarm, rest[1:])
     if rest == ["simnet", "events"]:
         return ParsedKey(KeyKind.SIMNET_EVENTS, swarm)
     if rest == ["simnet", "stats"]:
         return ParsedKey(KeyKind.SIMNET_STATS, swarm)
     if rest == ["simnet", "alive"]:
         return ParsedKey(KeyKind.ALIVE, swarm, node="simnet")
-    if len(rest) == 4 and rest[0] == "simnet" and rest[3] in WaterStream._value2member_map_:
+    if (
+        len(rest) == 4
+        and rest[0] == "simnet"
+        and _is_name(rest[1])
+        and _is_name(rest[2])
+        and rest[3] in WaterStream._value2member_map_
+    ):
         return ParsedKey(
             KeyKind.SIMNET_FRAME, swarm, node=rest[2], link=rest[1], water=WaterStream(rest[3])
         )
     node, tail = rest[0], rest[1:]
+    if not _is_name(node):
+        return None
     if tail == ["alive"]:
         return ParsedKey(KeyKind.ALIVE, swarm, node=node)
     if tail == ["nav", "pose"]:
         return ParsedKey(KeyKind.POSE, swarm, node=node)
-    if len(tail) == 3 and tail[0] == "gpli" and tail[2] in GpliStream._value2member_map_:
+    if (
+        len(tail) == 3
+        and tail[0] == "gpli"
+        and _is_name(tail[1])
+        and tail[2] in GpliStream._value2member_map_
+    ):
         return ParsedKey(KeyKind.GPLI, swarm, node=node, link=tail[1], stream=GpliStream(tail[2]))
+    return None
+
+
+def _parse_rov(swarm: str, rest: list[str]) -> ParsedKey | None:
+    """``rov/<addr>/...`` keys, ``rest`` being what follows ``rov``."""
+    if len(rest) < 2:
+        return None
+    addr = parse_address(rest[0])
+    if addr is None:
+        return None
+    tail = rest[1:]
+    if tail == ["status"]:
+        return ParsedKey(KeyKind.ROV_STATUS, swarm, addr=addr)
+    if tail == ["image"]:
+        return ParsedKey(KeyKind.ROV_IMAGE, swarm, addr=addr)
+    if len(tail) == 2 and tail[0] == "cmd" and tail[1] in Command._value2member_map_:
+        return ParsedKey(KeyKind.ROV_CMD, swarm, addr=addr, command=Command(tail[1]))
     return None

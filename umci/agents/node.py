@@ -9,11 +9,19 @@ queues); on a one-link scenario (MERBOTS) there is nothing to route and the
 operator's fixed cycle (:mod:`umci.stack.cycle`) is the medium access, as in the
 virtual-time world: the agents then take the link's packets themselves. A
 liveliness token says the node runs, once it is ready to answer.
+
+An ``rx`` sample is anyone's on the site's Zenoh network: one that is empty or
+larger than the link's modem can have received at once is refused, and so is one
+that comes while :data:`~umci.runtime.untrusted.BACKLOG` others still wait for the
+loop, or whose handling raises (the stack and the agents decode untrusted bytes);
+each is counted by kind in :attr:`NodeLinks.refused` (``rx_empty``,
+``rx_too_large``, ``backlog``, ``failed``) and logged once per kind every few seconds.
 """
 
 from __future__ import annotations
 
 import asyncio
+import logging
 from collections.abc import Callable
 
 import zenoh
@@ -21,10 +29,13 @@ import zenoh
 from umci import keys
 from umci.config import Scenario
 from umci.runtime.clock import RealTimeClock
+from umci.runtime.untrusted import DEVICE_HEADER_BYTES, Handoff, Refusals, max_transmission_bytes
 from umci.stack.cycle import OneLink, is_one_link
 from umci.stack.node import NodeStack
 from umci.stack.plan import Plan
 from umci.stack.profile import Profile
+
+log = logging.getLogger(__name__)
 
 
 class NodeLinks:
@@ -43,7 +54,15 @@ class NodeLinks:
         self.name = name
         self.session = session
         self.clock = RealTimeClock(loop)
+        #: Samples refused, by kind (see the module).
+        self.refused = Refusals(log)
+        self._handoff = Handoff(self.clock.call_soon, self.refused)
         links = [link.name for link in scenario.links_of(name)]
+        #: Per link, the largest packet its modem can have received.
+        self._max_rx = {
+            link: max_transmission_bytes(scenario.modem_of(link)) + DEVICE_HEADER_BYTES
+            for link in links
+        }
         self._tx = {
             link: session.declare_publisher(keys.gpli_tx(self.swarm, name, link)) for link in links
         }
@@ -63,9 +82,7 @@ class NodeLinks:
         self._subscribers = [
             session.declare_subscriber(
                 keys.gpli_rx(self.swarm, name, link),
-                lambda sample, link=link: self.clock.call_soon(
-                    self._received, link, sample.payload.to_bytes()
-                ),
+                lambda sample, link=link: self._on_rx(link, sample),
             )
             for link in links
         ]
@@ -101,16 +118,25 @@ class NodeLinks:
         """One transmission on ``link`` (handed to its plugin)."""
         self._tx[link].put(packet)
 
+    def _on_rx(self, link: str, sample: zenoh.Sample) -> None:
+        size, most = len(sample.payload), self._max_rx[link]
+        if not 0 < size <= most:
+            kind = "rx_empty" if size == 0 else "rx_too_large"
+            self.refused.refuse(kind, f"{link}: a {size}-byte rx (a modem hears 1..{most})")
+            return
+        self._handoff.submit(f"rx on {link}", self._received, link, sample.payload.to_bytes())
+
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        parsed = keys.parse(str(sample.key_expr))
+        key = str(sample.key_expr)
+        parsed = keys.parse(key)  # None for a key not of ours, whatever its chunks
         if sample.kind != zenoh.SampleKind.PUT or parsed is None or parsed.node is None:
             return
-        if str(sample.key_expr) == keys.simnet_alive(self.swarm) and self.stack is not None:
-            self.clock.call_soon(self.stack.medium_restarted)
+        if key == keys.simnet_alive(self.swarm) and self.stack is not None:
+            self._handoff.submit(key, self.stack.medium_restarted)
             return
         address = self._addresses.get(parsed.node)
         if address is not None and parsed.node != self.name:
-            self.clock.call_soon(self._restarted, parsed.node, address)
+            self._handoff.submit(key, self._restarted, parsed.node, address)
 
     def _restarted(self, node: str, address: int) -> None:
         self.restarted(node)

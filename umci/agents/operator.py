@@ -4,26 +4,38 @@ The sessions are self-clocked over the node stack on a multi-hop scenario
 (:class:`~umci.stack.poller.OperatorPoller`) and polled in turn on the fixed cycle of
 a one-link one (:class:`~umci.stack.cycle.OperatorCycle`), as in virtual time.
 
-Statuses go out on ``rov/<addr>/status``, images on ``rov/<addr>/image`` (every newly
-contiguous prefix, then the whole image, as DEBT bytes and a PNG rendering), and
+Statuses go out on ``rov/<addr>/status``, images on ``rov/<addr>/image`` (newly
+contiguous prefixes, then the whole image, as DEBT bytes and a PNG rendering), and
 ``rov/<addr>/cmd/<command>`` queries are carried out (:mod:`umci.agents.commands`)
 and answered.
+
+Two things here face what anyone on the site's Zenoh network can send:
+
+* **Queries**: every query gets exactly one reply, whatever its key or payload. A
+  payload over :data:`~umci.agents.commands.MAX_PAYLOAD_BYTES`, a key that is not a
+  command key, a backlog of :data:`~umci.runtime.untrusted.BACKLOG` queries already
+  waiting for the loop, or an exception nobody expected (logged with its traceback,
+  at most once per kind every few seconds) each get an error reply.
+* **Images**: decoding and the PNG run in a worker process, never on the loop that
+  answers polls, bounded in size, time and backlog
+  (:class:`~umci.agents.image_worker.ImageRenderer`). A stream that fails, or kills
+  the worker, yields ``png: None``.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
-import cv2
 import zenoh
 
 from umci import keys
-from umci.agents.commands import CommandError, apply, parse_payload
+from umci.agents.commands import MAX_PAYLOAD_BYTES, CommandError, apply, parse_payload
+from umci.agents.image_worker import Image, ImageRenderer, largest_camera
 from umci.agents.node import NodeLinks
-from umci.codecs import debt
-from umci.errors import DecodeError
 from umci.frame_json import status_to_json
 from umci.runtime import messages
+from umci.runtime.untrusted import Handoff, Refusals
 from umci.stack.cycle import OperatorCycle
 from umci.stack.operator_session import (
     ImageDelivered,
@@ -45,7 +57,6 @@ class OperatorAgent:
     """The operator's sessions on its links, served to clients over Zenoh."""
 
     def __init__(self, plan: Plan, profile: Profile, session: zenoh.Session, links: NodeLinks):
-        debt.warm_up()
         scenario = plan.scenario
         self.swarm = scenario.swarm
         self.session = session
@@ -86,6 +97,10 @@ class OperatorAgent:
                 plan, clock, links.stack, self.sessions, self._events
             )
         self._last_order: dict[str, dict[str, object]] = {}
+        #: Queries and images refused or failed, by kind (see the module).
+        self.refused = Refusals(log)
+        self.images = ImageRenderer(self._put_image, largest_camera(scenario), self.refused)
+        self._queries = Handoff(clock.call_soon, self.refused)
         self._queryable = session.declare_queryable(keys.rov_cmd_all(self.swarm), self._on_query)
         # The ROVs each node's restart cuts off: itself and every ROV below it.
         self._below = {
@@ -99,6 +114,7 @@ class OperatorAgent:
 
     def close(self) -> None:
         self._queryable.undeclare()
+        self.images.close()
 
     def _restarted(self, node: str) -> None:
         """A node (re)started: what it held is gone, so poll its subtree at once rather
@@ -137,21 +153,20 @@ class OperatorAgent:
                          event.order.TYPE.label, event.state.value, event.reason)  # fmt: skip
             elif isinstance(event, ImageProgress | ImageDelivered):
                 data = event.prefix if isinstance(event, ImageProgress) else event.image
-                self._image(addr, event.sequence, data, isinstance(event, ImageDelivered))
+                complete = isinstance(event, ImageDelivered)
+                self.images.submit(Image(addr, event.sequence, data, complete))
 
-    def _image(self, addr: int, sequence: int, data: bytes, complete: bool) -> None:
-        try:
-            ok, png = cv2.imencode(".png", debt.decode(data))
-        except (DecodeError, ValueError, IndexError):
-            ok, png = False, b""  # a prefix too short to decode yet
+    def _put_image(self, image: Image, png: bytes | None) -> None:
+        """Publish ``image`` (from the loop or the renderer's thread: a Zenoh session is
+        thread-safe)."""
         payload = {
-            "sequence": sequence,
-            "complete": complete,
-            "debt": data,
-            "png": bytes(png) if ok else None,
+            "sequence": image.sequence,
+            "complete": image.complete,
+            "debt": image.data,
+            "png": png,
         }
         self.session.put(
-            keys.rov_image(self.swarm, addr),
+            keys.rov_image(self.swarm, image.addr),
             messages.pack(payload),
             encoding=zenoh.Encoding(messages.MSGPACK),
         )
@@ -159,23 +174,53 @@ class OperatorAgent:
     # --- what clients ask ----------------------------------------------------------------
 
     def _on_query(self, query: zenoh.Query) -> None:
-        parsed = keys.parse(str(query.key_expr))
-        payload = query.payload.to_bytes() if query.payload is not None else b""
-        self.clock.call_soon(self._command, query, parsed, payload)
-
-    def _command(self, query: zenoh.Query, parsed: keys.ParsedKey | None, payload: bytes) -> None:
+        """On a Zenoh thread: hand the query to the loop, or answer it here if it cannot
+        go there. Nothing may escape, or the client would wait out its timeout."""
         try:
-            if parsed is None or parsed.command is None or parsed.addr is None:
-                raise CommandError(f"{query.key_expr} is not a command key")
-            name = self.by_address.get(parsed.addr)
-            if name is None:
-                raise CommandError(f"no ROV with address {parsed.addr} in {self.swarm}")
-            reply = apply(
-                self.sessions[name], parsed.command, parse_payload(payload), self.clock.now
-            )
+            size = len(query.payload) if query.payload is not None else 0
+            if size > MAX_PAYLOAD_BYTES:
+                self.refused.refuse("query_too_large", f"a {size}-byte command payload")
+                self._reply_error(query, f"the payload has {size} bytes; at most "
+                                  f"{MAX_PAYLOAD_BYTES}")  # fmt: skip
+                return
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            key = str(query.key_expr)
+            if not self._queries.submit("query", self._command, query, key, payload):
+                self._reply_error(query, "the operator has too many queries waiting; try again")
+        except Exception as exc:
+            self.refused.refuse("query_failed", f"{type(exc).__name__}: {exc}", error=exc)
+            self._reply_error(query, f"internal error ({type(exc).__name__})")
+
+    def _command(self, query: zenoh.Query, key: str, payload: bytes) -> None:
+        """On the loop: carry out the command and give its one reply."""
+        try:
+            reply = self._carry_out(key, payload)
         except CommandError as exc:
-            query.reply_err(messages.pack({"error": str(exc)}))
+            self._reply_error(query, str(exc))
+        except Exception as exc:  # a bug a payload found: the client still gets its answer
+            self.refused.refuse("command_failed", f"{type(exc).__name__}: {exc}", error=exc)
+            self._reply_error(query, f"internal error ({type(exc).__name__})")
         else:
-            query.reply(query.key_expr, messages.pack(reply))
+            self._reply(query, lambda: query.reply(query.key_expr, messages.pack(reply)))
+
+    def _carry_out(self, key: str, payload: bytes) -> dict[str, object]:
+        parsed = keys.parse(key)
+        if parsed is None or parsed.command is None or parsed.addr is None:
+            raise CommandError(f"{key[:200]} is not a command key")
+        name = self.by_address.get(parsed.addr)
+        if name is None:
+            raise CommandError(f"no ROV with address {parsed.addr} in {self.swarm}")
+        return apply(self.sessions[name], parsed.command, parse_payload(payload), self.clock.now)
+
+    def _reply_error(self, query: zenoh.Query, message: str) -> None:
+        self._reply(query, lambda: query.reply_err(messages.pack({"error": message})))
+
+    def _reply(self, query: zenoh.Query, send: Callable[[], None]) -> None:
+        """Send the one reply and finalise the query (the client's get() ends then); a
+        client gone meanwhile makes Zenoh raise, which is no fault of ours."""
+        try:
+            send()
+        except Exception as exc:
+            self.refused.refuse("reply_failed", f"{type(exc).__name__}: {exc}")
         finally:
-            query.drop()  # the client's get() ends once the query is finalized
+            query.drop()

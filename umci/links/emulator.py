@@ -9,11 +9,18 @@ It also writes notification lines (``+++…`` CR LF) into the stream, one when i
 starts and then every few seconds (a host that opens the port flushes what came
 before), so the plugin's filter has something to take out: the HIL swap of the
 paper, with a simulated water path behind a real serial driver.
+
+Like a modem, an emulator drops what it cannot take rather than wait or grow: a
+``heard`` sample or a packet from the host larger than the modem's largest
+transmission, a command it cannot parse (``ERROR``), bytes the host does not read
+(the pty's buffer full: a UART overrun). Each is counted in ``dropped`` and logged
+once per kind every few seconds.
 """
 
 from __future__ import annotations
 
 import abc
+import logging
 import os
 import select
 import threading
@@ -24,6 +31,9 @@ from pathlib import Path
 import zenoh
 
 from umci import keys
+from umci.runtime.untrusted import DEVICE_HEADER_BYTES, Refusals
+
+log = logging.getLogger(__name__)
 
 TERMINATOR = b"\r\n"
 READY = b"+++S100 READY\r\n"
@@ -42,10 +52,19 @@ class PtyModem(abc.ABC):
     removes its device.
     """
 
-    def __init__(self, session: zenoh.Session, swarm: str, node: str, link: str, pty: Path):
+    def __init__(
+        self, session: zenoh.Session, swarm: str, node: str, link: str, pty: Path, max_bytes: int
+    ):
+        """``max_bytes``: the largest transmission the modem takes."""
         self.pty = pty
+        self.max_bytes = max_bytes
+        self.dropped = Refusals(log)
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
+        # Writes to a host that does not read must not block the emulator (it would
+        # stop answering anything): what does not fit in the pty is lost, as bytes are
+        # on a UART nobody reads.
+        os.set_blocking(self._master, False)
         if pty.is_symlink() or pty.exists():
             pty.unlink()
         pty.symlink_to(os.ttyname(self._slave))
@@ -56,6 +75,9 @@ class PtyModem(abc.ABC):
         self._lock = threading.Lock()
 
     def _on_heard(self, sample: zenoh.Sample) -> None:
+        if len(sample.payload) > self.max_bytes + DEVICE_HEADER_BYTES:
+            self.dropped.refuse("heard_too_large", f"a {len(sample.payload)}-byte reception")
+            return
         self.heard(sample.payload.to_bytes())
 
     @abc.abstractmethod
@@ -73,7 +95,14 @@ class PtyModem(abc.ABC):
     def write(self, data: bytes) -> None:
         """Bytes to the host, whole (a notification never lands inside a packet)."""
         with self._lock:
-            os.write(self._master, data)
+            try:
+                written = os.write(self._master, data)
+            except BlockingIOError:
+                written = 0
+        if written < len(data):
+            self.dropped.refuse(
+                "host_overrun", f"{len(data) - written} bytes the host did not read"
+            )
 
     def run(self, stop: threading.Event) -> None:
         """Serve the host until ``stop``, then close."""
@@ -103,8 +132,10 @@ class PtyModem(abc.ABC):
 class S100Emulator(PtyModem):
     """One emulated S100 on a pty, for one node on one link."""
 
-    def __init__(self, session: zenoh.Session, swarm: str, node: str, link: str, pty: Path):
-        super().__init__(session, swarm, node, link, pty)
+    def __init__(
+        self, session: zenoh.Session, swarm: str, node: str, link: str, pty: Path, max_bytes: int
+    ):
+        super().__init__(session, swarm, node, link, pty, max_bytes)
         self.packets_out = 0
         self.packets_in = 0
         self._pending = b""
@@ -129,11 +160,18 @@ class S100Emulator(PtyModem):
             packet, self._pending = self._pending.split(TERMINATOR, 1)
             self._air.put(packet)
             self.packets_out += 1
+        if len(self._pending) > self.max_bytes + len(TERMINATOR):
+            # More than the TX FIFO holds and still no terminator: the modem would send
+            # it as it is; nothing the plugin writes looks like that, so drop it.
+            self.dropped.refuse("host_too_large", f"{len(self._pending)} bytes without CR LF")
+            self._pending = b""
 
 
 #: What an emulated S2CR puts on the water before the payload: its address, the
 #: destination's, and the kind of packet (the modem's own physical header, in effect).
 IM_NOACK, IM_ACK, BURST, IM_DELIVERED = range(4)
+#: The longest command before its payload (``AT*SENDIM,<len>,<dst>,noack,``), with room.
+COMMAND_HEAD_BYTES = 64
 #: How long an emulated S2CR waits for the acknowledgement of an instant message.
 ACK_TIMEOUT_S = 5.0
 
@@ -157,11 +195,12 @@ class S2crEmulator(PtyModem):
         node: str,
         link: str,
         pty: Path,
+        max_bytes: int,
         *,
         address: int,
         bit_rate_bps: float,
     ):
-        super().__init__(session, swarm, node, link, pty)
+        super().__init__(session, swarm, node, link, pty, max_bytes)
         self.address = address
         self.bit_rate_bps = bit_rate_bps
         self._busy_until = 0.0
@@ -192,7 +231,13 @@ class S2crEmulator(PtyModem):
             self._send(IM_DELIVERED, src, b"")
 
     def _command(self, line: bytes, payload: bytes | None) -> None:
-        text = line.decode(errors="replace")
+        try:
+            self._carry_out(line.decode(errors="replace"), payload)
+        except (ValueError, IndexError):  # a field that is not a number, or is missing
+            self.dropped.refuse("bad_command", f"{line[:40]!r}")
+            self.write(b"ERROR WRONG FORMAT\r\n")
+
+    def _carry_out(self, text: str, payload: bytes | None) -> None:
         if text.startswith(("AT*SENDIM,", "AT*SEND,")) and payload is not None:
             if time.monotonic() < self._busy_until:
                 self.write(b"BUSY BACKOFF\r\n")
@@ -222,6 +267,9 @@ class S2crEmulator(PtyModem):
 
     def from_host(self, data: bytes) -> None:
         self._buf = self._commands(self._buf + data)
+        if len(self._buf) > self.max_bytes + COMMAND_HEAD_BYTES:  # no command is that long
+            self.dropped.refuse("bad_command", f"{len(self._buf)} bytes and no whole command")
+            self._buf = b""
 
     def _commands(self, buf: bytes) -> bytes:
         """Carry out every whole command in ``buf``; what is left of it."""
@@ -232,7 +280,13 @@ class S2crEmulator(PtyModem):
                 if len(parts) <= commas:
                     return buf
                 head = b",".join(parts[:commas]) + b","
-                length = int(parts[1])
+                length = int(parts[1]) if parts[1].isdigit() else -1
+                if not 0 < length <= self.max_bytes:  # no payload can follow: skip the line
+                    self.dropped.refuse("bad_command", f"{head[:40]!r}")
+                    self.write(b"ERROR WRONG FORMAT\r\n")
+                    end = buf.find(b"\r")
+                    buf = buf[end + 1 :] if end >= 0 else b""
+                    continue
                 body = buf[len(head) :]
                 if len(body) < length:
                     return buf

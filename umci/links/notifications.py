@@ -45,7 +45,10 @@ class NotificationFilter:
                 pos = len(buf) - keep
                 break
             data += buf[pos:start]
-            end = buf.find(self.terminator, start + len(self.escape))
+            # Look for the terminator only as far as a notification may reach: a long
+            # run of escape bytes in the data must not cost a scan to the end each.
+            window = start + self.max_length + len(self.terminator)
+            end = buf.find(self.terminator, start + len(self.escape), window)
             if end < 0:
                 if len(buf) - start > self.max_length:
                     data += buf[start : start + 1]  # too long to be one: it was data
@@ -53,10 +56,6 @@ class NotificationFilter:
                     continue
                 pos = start  # wait for the rest of the line
                 break
-            if end - start > self.max_length:
-                data += buf[start : start + 1]
-                pos = start + 1
-                continue
             notes.append(buf[start + len(self.escape) : end])
             pos = end + len(self.terminator)
         self._held = buf[pos:]

@@ -26,10 +26,11 @@ from typing import Any
 import serial
 import zenoh
 
+from umci.config import MAX_MTU_BYTES
 from umci.links.notifications import NotificationFilter
 from umci.links.serial_plugin import SerialPlugin
 from umci.stack.deframer import Deframer
-from umci.stack.frame import Frame, encode_frame
+from umci.stack.frame import Frame, Framing, encode_frame, frame_format
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +60,11 @@ class S100Link(SerialPlugin):
         fifo_bytes: int = 500,
         rtscts: bool = False,
     ):
-        super().__init__(session, swarm, node, link, port, baud)
+        # One transmission is what the TX FIFO takes with its terminator (and always
+        # one largest frame): the node's stack sizes every exchange to fit it.
+        largest_frame = frame_format(Framing.UMCI).size(MAX_MTU_BYTES)
+        max_bytes = max(fifo_bytes - len(TERMINATOR), largest_frame)
+        super().__init__(session, swarm, node, link, port, baud, max_bytes)
         self.air_bps, self.fifo_bytes, self.rtscts = air_bps, fifo_bytes, rtscts
         #: When the modem will have sent everything written so far (monotonic seconds).
         self._airing_until = 0.0
@@ -95,10 +100,19 @@ class S100Link(SerialPlugin):
                 self._count("notifications")
                 log.debug("%s: modem says %s", self.port_name, self.last_notification)
             packet += deframer.feed(data)
+            if self._packet_bytes(packet) >= self.max_bytes:
+                # More than the far modem can send at once: the line never went quiet
+                # (two packets back to back, or a babbling device). Hand up what came,
+                # so that a stream of frames cannot pile up here.
+                self._hand_up(packet)
             if packet and not port.in_waiting:
                 time.sleep(quiet_s)  # the rest of the packet may still be on the line
                 if not port.in_waiting:
                     self._hand_up(packet)
+
+    @staticmethod
+    def _packet_bytes(packet: list[Frame]) -> int:
+        return sum(frame_format(Framing.UMCI).size(len(frame.payload)) for frame in packet)
 
     def _hand_up(self, packet: list[Frame]) -> None:
         """Publish the frames of one packet as one sample, and forget them."""

@@ -27,6 +27,7 @@ from umci.config import Scenario
 from umci.errors import DecodeError
 from umci.links.s2cr_at import BROADCAST, IM_MAX, Line, LineParser, Received, send_burst, send_im
 from umci.links.serial_plugin import SerialPlugin
+from umci.runtime.untrusted import max_transmission_bytes
 from umci.stack.frame import BROADCAST_ADDRESS, Framing, inspect_frame
 from umci.stack.routing import RoutingTable
 
@@ -59,7 +60,8 @@ class S2crLink(SerialPlugin):
         *,
         baud: int = 19200,
     ):
-        super().__init__(session, scenario.swarm, node, link, port, baud)
+        max_bytes = max_transmission_bytes(scenario.modem_of(link))
+        super().__init__(session, scenario.swarm, node, link, port, baud, max_bytes)
         self.address = modem_address(scenario.node(node).address)
         self.routing = RoutingTable.from_scenario(scenario, node)
         self.last_error = ""

@@ -7,6 +7,12 @@ modem with its cable pulled loses them; queueing them for later would deliver st
 orders). A port that cannot be opened, or fails, is reported on ``state`` and
 reopened after 0.2 s, then a doubling delay up to 5 s, without restarting anything.
 Subclasses say how to talk to their modem (:meth:`SerialPlugin.serve`).
+
+A ``tx`` sample is anyone's on the site's Zenoh network: one that is empty or
+larger than the modem takes in one transmission is refused and counted under
+``refused`` on the state key (``tx_empty``, ``tx_too_large``), so that no client can
+hold the medium longer than one legitimate transmission; a full outbox refuses
+the newest (``tx_overflow``), which bounds what a flood of them can queue.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import zenoh
 
 from umci import keys
 from umci.runtime import messages
+from umci.runtime.untrusted import Refusals
 
 log = logging.getLogger(__name__)
 
@@ -41,10 +48,21 @@ class SerialPlugin(abc.ABC):
     DEVICE = "serial"
 
     def __init__(
-        self, session: zenoh.Session, swarm: str, node: str, link: str, port: str, baud: int
+        self,
+        session: zenoh.Session,
+        swarm: str,
+        node: str,
+        link: str,
+        port: str,
+        baud: int,
+        max_bytes: int,
     ):
+        """``max_bytes``: the largest transmission the modem takes (a larger ``tx`` is
+        refused)."""
         self.port_name, self.baud, self.link = port, baud, link
+        self.max_bytes = max_bytes
         self.counts: Counter[str] = Counter()
+        self.refused = Refusals(log)
         self.state = "opening"
         self._outbox: queue.Queue[bytes] = queue.Queue(OUTBOX)
         self._lock = threading.Lock()
@@ -73,6 +91,11 @@ class SerialPlugin(abc.ABC):
     # --- shared -------------------------------------------------------------------------
 
     def _on_tx(self, sample: zenoh.Sample) -> None:
+        size = len(sample.payload)
+        if not 0 < size <= self.max_bytes:
+            kind = "tx_empty" if size == 0 else "tx_too_large"
+            self.refused.refuse(kind, f"a {size}-byte tx (the modem takes 1..{self.max_bytes})")
+            return
         if self.state != "up":
             self._count("tx_dropped")
             return
@@ -145,6 +168,7 @@ class SerialPlugin(abc.ABC):
             "state": self.state,
             **self.details(),
             **counts,
+            "refused": self.refused.counts(),
         }
 
     def _publish_state(self, stop: threading.Event) -> None:

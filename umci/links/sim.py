@@ -6,10 +6,18 @@ the modem heard comes back up on ``rx``. Its ``state`` key says whether the chan
 service is there (watched through its liveliness token); while it is not, frames the
 node sends are dropped and counted, as a modem with its cable pulled would lose
 them, and everything resumes when the service returns, with no restart of anything.
+
+Neither side is trusted: a transmission that is empty or larger than the modem
+takes at once (:func:`~umci.runtime.untrusted.max_transmission_bytes`) is refused
+and counted under ``refused`` on the state key (``tx_empty``, ``tx_too_large``), so
+no client can hold the simulated medium longer than one legitimate transmission,
+and so is a ``heard`` sample larger than that (``heard_too_large``), which nothing
+on the water could have sent.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections import Counter
 from typing import Any
@@ -17,8 +25,11 @@ from typing import Any
 import zenoh
 
 from umci import keys
+from umci.config import ModemModel
 from umci.runtime import messages
+from umci.runtime.untrusted import DEVICE_HEADER_BYTES, Refusals, max_transmission_bytes
 
+log = logging.getLogger(__name__)
 #: How often the state key is published.
 STATE_INTERVAL_S = 1.0
 
@@ -26,10 +37,13 @@ STATE_INTERVAL_S = 1.0
 class SimLink:
     """Relays one node's GPLI of one link to and from the simulated water."""
 
-    def __init__(self, session: zenoh.Session, swarm: str, node: str, link: str):
+    def __init__(self, session: zenoh.Session, swarm: str, node: str, link: str, model: ModemModel):
         self.session = session
         self.node, self.link = node, link
         self.counts: Counter[str] = Counter()
+        self.refused = Refusals(log)
+        #: The largest transmission the modem takes (and so the largest it can hear).
+        self.max_bytes = max_transmission_bytes(model)
         self._water_up = False
         self._lock = threading.Lock()
         self._air = session.declare_publisher(keys.simnet_air(swarm, link, node))
@@ -59,6 +73,11 @@ class SimLink:
         self.publish_state()
 
     def _on_tx(self, sample: zenoh.Sample) -> None:
+        size = len(sample.payload)
+        if not 0 < size <= self.max_bytes:
+            kind = "tx_empty" if size == 0 else "tx_too_large"
+            self.refused.refuse(kind, f"a {size}-byte tx (the modem takes 1..{self.max_bytes})")
+            return
         if not self._water_up:
             with self._lock:
                 self.counts["tx_dropped"] += 1
@@ -68,6 +87,10 @@ class SimLink:
             self.counts["tx_frames"] += 1
 
     def _on_heard(self, sample: zenoh.Sample) -> None:
+        size = len(sample.payload)
+        if size > self.max_bytes + DEVICE_HEADER_BYTES:
+            self.refused.refuse("heard_too_large", f"a {size}-byte reception")
+            return
         self._rx.put(sample.payload.to_bytes())
         with self._lock:
             self.counts["rx_frames"] += 1
@@ -81,6 +104,7 @@ class SimLink:
             "link": self.link,
             "state": "up" if self._water_up else "waiting for the channel service",
             **counts,
+            "refused": self.refused.counts(),
         }
 
     def publish_state(self) -> None:

@@ -13,14 +13,19 @@ inter-arrival), so real and virtual time can be compared figure by figure.
 Positions are the scenario's until a node publishes its ``<node>/nav/pose``.
 
 Zenoh's callbacks run on its own threads; they only hand the bytes to the asyncio
-loop, where all the channel state lives.
+loop, where all the channel state lives, through a bounded
+:class:`~umci.runtime.untrusted.Handoff`. Every sample is anyone's: what is not
+a possible transmission (empty, larger than the link's modem takes at once, from a
+node not on the link) or pose (larger than a pose, not one, not finite, of an
+unknown node) is refused, counted by kind under ``refused`` in the ``simnet/stats``
+answer and logged once per kind every few seconds, so a client can neither hold a
+medium beyond one transmission nor grow the service with a flood.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
-from collections import Counter
 from typing import Any
 
 import zenoh
@@ -30,6 +35,13 @@ from umci.config import Scenario
 from umci.errors import DecodeError
 from umci.runtime import messages
 from umci.runtime.clock import RealTimeClock
+from umci.runtime.untrusted import (
+    DEVICE_HEADER_BYTES,
+    POSE_MAX_BYTES,
+    Handoff,
+    Refusals,
+    max_transmission_bytes,
+)
 from umci.simnet.channel import Channel, link_rng
 from umci.simnet.report import direction_report
 from umci.stack.frame import Framing, encode_frame, split_packet
@@ -58,11 +70,15 @@ class ChannelService:
         self.positions = {
             n.name: Position(n.pose.north_m, n.pose.east_m, n.pose.down_m) for n in scenario.nodes
         }
-        #: Samples refused, by reason (unknown link or node, bad pose).
-        self.refused: Counter[str] = Counter()
+        #: Samples refused, by kind (see the module).
+        self.refused = Refusals(log)
+        self._handoff = Handoff(self.clock.call_soon, self.refused)
         self.channels: dict[str, Channel] = {}
+        #: Per link, the largest packet a modem may put on its air.
+        self.max_air: dict[str, int] = {}
         for link in scenario.links:
             model = scenario.modem_of(link.name)
+            self.max_air[link.name] = max_transmission_bytes(model) + DEVICE_HEADER_BYTES
             if ber is not None:
                 model = model.model_copy(update={"ber": ber})
             self.channels[link.name] = Channel(
@@ -108,28 +124,46 @@ class ChannelService:
         self._events_wanted = status.matching
 
     def _on_air(self, sample: zenoh.Sample) -> None:
-        parsed = keys.parse(str(sample.key_expr))
-        if parsed is None or parsed.link is None or parsed.node is None:
+        key = str(sample.key_expr)
+        parsed = keys.parse(key)
+        channel = None if parsed is None or parsed.link is None else self.channels.get(parsed.link)
+        if parsed is None or parsed.node is None or channel is None:
+            self.refused.refuse("air_unknown", f"{key[:100]}: no such link")
             return
-        self.clock.call_soon(self._air, parsed.link, parsed.node, sample.payload.to_bytes())
+        if parsed.node not in channel.nodes:
+            self.refused.refuse("air_unknown", f"{key[:100]}: the node is not on the link")
+            return
+        size, most = len(sample.payload), self.max_air[channel.name]
+        if not 0 < size <= most:
+            kind = "air_empty" if size == 0 else "air_too_large"
+            self.refused.refuse(kind, f"{key}: a {size}-byte packet (the modem takes 1..{most})")
+            return
+        self._handoff.submit(key, self._air, channel, parsed.node, sample.payload.to_bytes())
 
     def _on_pose(self, sample: zenoh.Sample) -> None:
-        parsed = keys.parse(str(sample.key_expr))
-        if parsed is None or parsed.node is None:
+        key = str(sample.key_expr)
+        parsed = keys.parse(key)
+        if parsed is None or parsed.node not in self.positions:
+            self.refused.refuse("pose_unknown", f"{key[:100]}: not a node of the scenario")
             return
-        self.clock.call_soon(self._pose, parsed.node, sample.payload.to_bytes())
+        if len(sample.payload) > POSE_MAX_BYTES:
+            self.refused.refuse(
+                "pose_too_large", f"{key}: {len(sample.payload)} bytes (a pose is 62)"
+            )
+            return
+        self._handoff.submit(key, self._pose, parsed.node, sample.payload.to_bytes())
 
     def _on_stats(self, query: zenoh.Query) -> None:
-        self.clock.call_soon(self._answer_stats, query)
+        if not self._handoff.submit("a stats query", self._answer_stats, query):
+            try:  # every query gets an answer, even one that comes in a flood
+                query.reply_err(messages.pack({"error": "the channel service is busy"}))
+            finally:
+                query.drop()
 
     # --- on the loop -------------------------------------------------------------------
 
-    def _air(self, link: str, node: str, packet: bytes) -> None:
+    def _air(self, channel: Channel, node: str, packet: bytes) -> None:
         """A modem transmits: one packet, cut into its frames for per-frame accounting."""
-        channel = self.channels.get(link)
-        if channel is None or node not in channel.nodes:
-            self.refused[f"{node} is not on link {link}"] += 1
-            return
         found, _ = split_packet(packet, Framing.UMCI)
         frames = [encode_frame(f) for f in found]
         body = b"".join(frames)
@@ -143,14 +177,10 @@ class ChannelService:
         channel.send(node, *frames)
 
     def _pose(self, node: str, data: bytes) -> None:
-        if node not in self.positions:
-            self.refused[f"pose of unknown node {node}"] += 1
-            return
         try:
             self.positions[node] = messages.decode_pose(data)
         except DecodeError as exc:
-            self.refused[f"bad pose of {node}"] += 1
-            log.warning("ignoring a pose of %s: %s", node, exc)
+            self.refused.refuse("pose_invalid", f"a pose of {node}: {exc}")
 
     def _deliver(self, link: str, receiver: str, sender: str, packet: bytes) -> None:
         self.session.put(
@@ -175,6 +205,7 @@ class ChannelService:
         duration = self.clock.now - self.first_tx if self.first_tx is not None else 0.0
         return {
             "duration_s": round(duration, 3),
+            "refused": self.refused.counts(),
             "links": {
                 key: direction_report(s, duration) if duration > 0 else {}
                 for channel in self.channels.values()

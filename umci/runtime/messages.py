@@ -7,6 +7,7 @@ with the Zenoh encoding ``application/msgpack`` so generic tools can show it.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import msgpack
@@ -47,9 +48,20 @@ def encode_pose(position: Position, yaw_deg: float = 0.0) -> bytes:
 
 
 def decode_pose(data: bytes) -> Position:
-    """The position in a ``<node>/nav/pose`` payload; DecodeError if it is not one."""
+    """The position in a ``<node>/nav/pose`` payload; DecodeError if it is not one.
+
+    Each coordinate must be a finite number (an int or a float, not a string that
+    ``float`` would parse, nor a boolean): a NaN position would make every distance
+    NaN. A huge finite one (1e308 m) is a position, only out of every modem's range.
+    """
     value = unpack(data)
-    try:
-        return Position(float(value["north_m"]), float(value["east_m"]), float(value["down_m"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise DecodeError(f"not a pose: {exc!r}", field="pose") from None
+    coordinates = []
+    for name in ("north_m", "east_m", "down_m"):
+        number = value.get(name)
+        if isinstance(number, bool) or not isinstance(number, (int, float)):
+            raise DecodeError(f"{name} must be a number, not {number!r:.40}", field="pose")
+        coordinate = float(number)  # msgpack ints have 64 bits: always a float
+        if not math.isfinite(coordinate):
+            raise DecodeError(f"{name} must be finite, not {number!r}", field="pose")
+        coordinates.append(coordinate)
+    return Position(*coordinates)

@@ -286,9 +286,7 @@ def test_the_swarm_drops_garbage_on_the_keys_it_reads(zenoh_router: str, tmp_pat
         client.put(status, messages.pack({"x_m": 1.5, "y_m": -2.0, "z_m": 3.0}))
         client.put(state, messages.pack({"state": "up"}))
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and not (
-            swarm.rows()[0]["position"] and swarm.plugins
-        ):
+        while time.monotonic() < deadline and not (swarm.rows()[0]["position"] and swarm.plugins):
             time.sleep(0.05)
     finally:
         client.close()

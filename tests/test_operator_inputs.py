@@ -277,6 +277,57 @@ def test_statuses_keep_coming_while_a_big_image_decodes(tmp_path: Path) -> None:
         node.close()
 
 
+HARDENING = ROOT.parent / "shared" / "hardening"
+
+
+def test_a_forged_image_that_aborted_the_decoder_leaves_the_operator_running() -> None:
+    """The 35-byte stream that corrupted DEBT's heap (forged as a one-trunk image on
+    the operator's GPLI rx it killed the operator with SIGABRT, or, as here, padded to
+    the trunk, rendered a PNG of stray memory) now gives an image without a PNG, and
+    the operator goes on publishing statuses."""
+    stream = HARDENING / "heap_1x3_colour.debt"
+    if not stream.exists():
+        pytest.skip(f"the shared hardening inputs are not at {HARDENING}")
+    trunk = stream.read_bytes().ljust(TRUNK, b"\0")
+    node = Operator(MERBOTS)
+    seen: list[tuple[str, Any]] = []
+    lock = threading.Lock()
+
+    def sample(kind: str) -> Callable[[zenoh.Sample], None]:
+        def record(s: zenoh.Sample) -> None:
+            with lock:
+                seen.append((kind, messages.unpack(s.payload.to_bytes())))
+
+        return record
+
+    subs = [
+        node.client.declare_subscriber(keys.rov_status("merbots", 1), sample("status")),
+        node.client.declare_subscriber(keys.rov_image("merbots", 1), sample("image")),
+    ]
+    rx = keys.gpli_rx("merbots", "operator", "rf0")
+    try:
+        assert wait(lambda: (node.client.put(rx, rov_frame(0)), bool(seen))[1], 30)
+        node.client.put(rx, rov_frame(0, trunk))
+
+        def image_then_status() -> bool:
+            node.client.put(rx, rov_frame(7))
+            with lock:
+                kinds = [kind for kind, _ in seen]
+                return "image" in kinds and "status" in kinds[kinds.index("image") :]
+
+        assert wait(image_then_status, 60), seen[-5:]
+        with lock:
+            images = [body for kind, body in seen if kind == "image"]
+        assert images[0]["png"] is None
+        assert images[0]["debt"].startswith(stream.read_bytes())
+        assert node.proc.poll() is None, "the operator node died"
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        out = node.close()
+    assert "image_undecodable" in out, out[-2000:]
+
+
 # --- the renderer -----------------------------------------------------------------------
 
 

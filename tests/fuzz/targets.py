@@ -29,10 +29,12 @@ from typing import Any
 import msgpack
 
 from umci import keys
+from umci.agents.commands import CommandError, apply, parse_payload
 from umci.commands.frame import parse_hex, parse_json
 from umci.errors import DecodeError, EncodeError
 from umci.frame_json import frame_from_json, frame_to_json
 from umci.links.s2cr_at import BURST_MAX, IM_MAX, LINE_MAX, LineParser, Received
+from umci.runtime.messages import decode_pose
 from umci.stack.bits import Layout
 from umci.stack.dcmac import HEADER as DCMAC_HEADER
 from umci.stack.dcmac import DcMacFrame, DcMacType, encode_dcmac, inspect_dcmac
@@ -54,6 +56,7 @@ from umci.stack.operator_pdu import (
     decode_operator_pdu,
     encode_operator_pdu,
 )
+from umci.stack.operator_session import OperatorParams, OperatorSession
 from umci.stack.orders import (
     ORDER_CLASSES,
     DisableKeepOrientation,
@@ -380,6 +383,28 @@ def zenoh(data: bytes) -> None:
     json.loads(line, parse_constant=_no_constant)
 
 
+#: What the ``payloads`` target's byte 0 picks: a pose, or one of the commands.
+PAYLOAD_KINDS: tuple[str | keys.Command, ...] = ("pose", *keys.Command)
+
+
+@_target("payloads", refusals=(DecodeError, CommandError))
+def payloads(data: bytes) -> None:
+    """The msgpack (or JSON) payloads the processes themselves read, as they read them:
+    byte 0 picks a ``<node>/nav/pose`` (the channel service) or a command carried out on
+    a fresh operator session (the operator agent), then the payload."""
+    if not data:
+        return
+    kind = PAYLOAD_KINDS[data[0] % len(PAYLOAD_KINDS)]
+    if kind == "pose":
+        decode_pose(data[1:])
+        return
+    assert isinstance(kind, keys.Command)
+    session = OperatorSession(OperatorParams())
+    reply = apply(session, kind, parse_payload(data[1:]), 0.0)
+    if reply.get("ok") is not True:
+        raise RoundTripError(f"payloads: {kind.value} answered {reply!r}")
+
+
 def _no_constant(name: str) -> None:
     raise RoundTripError(f"zenoh: {name} is not JSON")
 
@@ -513,6 +538,22 @@ def _zenoh_payloads() -> list[tuple[int, bytes]]:
     ]
 
 
+def _process_payloads() -> list[tuple[str | keys.Command, bytes]]:
+    pose = msgpack.packb({"north_m": 1.0, "east_m": -2.0, "down_m": 3.0, "yaw_deg": 90.0})
+    c = keys.Command
+    return [
+        ("pose", pose),
+        (c.VELOCITY, msgpack.packb({"x": 0.5, "y": -0.25, "z": 0.0, "r": 1.0})),
+        (c.GOTO, b'{"x_m": 1.5, "y_m": -2.25, "z_m": 3, "heading_deg": 90}'),
+        (c.KEEP_HEADING, msgpack.packb({"heading_deg": 180})),
+        (c.KEEP_HEADING, msgpack.packb({"off": True})),
+        (c.HOLD_CHANNEL, msgpack.packb({"seconds": 30})),
+        (c.IMAGE_SETTINGS, msgpack.packb({"size_bytes": 800, "roi": [10, 20, 110, 120]})),
+        (c.ARM, msgpack.packb({"arm": False})),
+        (c.MODE, msgpack.packb({"mode": "depth_hold"})),
+    ]
+
+
 def _image_records(selector: int, obj: bytes, trunk_len: int) -> bytes:
     """An image target input: the selector, then every trunk of ``obj`` as a record."""
     trunks = split_trunks(obj, trunk_len)
@@ -553,6 +594,7 @@ def seeds() -> dict[str, list[bytes]]:
         ],
         "s2cr_at": [bytes((k * 5,)) + s for k, s in enumerate(_s2cr_streams())],
         "zenoh": [bytes((k,)) + p for k, p in _zenoh_payloads()],
+        "payloads": [bytes((PAYLOAD_KINDS.index(k),)) + p for k, p in _process_payloads()],
     }
     missing = set(TARGETS) - set(out) - {DEBT_TARGET}
     if missing or set(ORDER_CLASSES) - {o.TYPE for o in ORDERS}:

@@ -114,6 +114,11 @@ VARIANTS: dict[str, tuple[str, tuple[str, ...], int]] = {
         (":31:", '"address"', "line 30"),
         1,
     ),
+    "duplicate_key_on_one_line.yaml": (
+        edit("pose: {north_m: 2, east_m: 0,", "pose: {north_m: 2, north_m: 9, east_m: 0,"),
+        (":33:", '"north_m"', "line 33"),
+        1,
+    ),
     "duplicate_top_level_key.yaml": (MERBOTS + "swarm: other\n", (":44:", "line 11", '"swarm"'), 1),
     "too_large.yaml": (MERBOTS + ("# padding\n" * 7000), ("larger than 64 KiB",), 1),
 }

@@ -1046,10 +1046,12 @@ class _ScenarioLoader(yaml.SafeLoader):
                 continue
             key = self.construct_object(key_node, deep=deep)
             try:
-                first = seen.setdefault(key, key_node.start_mark.line + 1)
+                first = seen.get(key)
             except TypeError:
                 continue  # unhashable: the base constructor reports it
-            if first != key_node.start_mark.line + 1:
+            if first is None:
+                seen[key] = key_node.start_mark.line + 1
+            else:
                 raise _RefusedYaml(
                     f"duplicate key {_show(key)} (first on line {first}): a key may appear "
                     f"only once in a mapping",

@@ -304,8 +304,8 @@ async def test_mode_and_arming_round_trip(fly: Fly) -> None:
 
 
 async def test_a_refused_arming_says_why(fly: Fly) -> None:
-    # The vehicle only counts heartbeats of another GCS: our arming must be refused.
-    async with fly("--param", "SYSID_MYGCS=254") as autopilot:
+    # The vehicle's depth sensor fails its pre-arm check: our arming must be refused.
+    async with fly("--param", "SIM_BARO_DISABLE=1") as autopilot:
         with pytest.raises(AutopilotError, match=r"arming refused.*DENIED.*PreArm") as refused:
             await autopilot.arm(True)
         assert "the autopilot said" in str(refused.value)

@@ -25,11 +25,14 @@ from umci import config, keys
 from umci.runtime import messages
 from umci.simnet.vehicle import Effort, Hold, Vehicle, VehicleParams
 from umci.stack.recovery import Position
-from umci.vehicle.ardusub import ArduSub, Mode
-from umci.vehicle.params import DEFAULT_RATES, SPECS, Params
+from umci.vehicle.ardusub import ARDUSUB_VERSION, ArduSub, Mode
+from umci.vehicle.params import BY_NAME, DEFAULT_RATES, SPECS, Params
 
 PARAMS = VehicleParams()
 GCS_SYSTEM = 255
+#: MAVSDK's default system id as a ground station: not SYSID_MYGCS.
+OTHER_GCS = 245
+PILOT_TIMEOUT = BY_NAME["FS_PILOT_TIMEOUT"]
 #: The step of the real-time loop, used for the model's unit tests too.
 DT = 0.02
 #: The GOTO order's type_mask: x, y, z and yaw used; velocity, acceleration, yaw rate not.
@@ -122,23 +125,28 @@ def test_disarmed_the_thrusters_do_nothing() -> None:
 # -- the ArduSub rules, without sockets --------------------------------------------------
 
 
-def from_gcs(message: Any) -> Any:
-    """A message as it arrives from the GCS (its header says who sent it)."""
-    mav = mavlink.MAVLink(None, srcSystem=GCS_SYSTEM, srcComponent=190)
+def from_gcs(message: Any, system: int = GCS_SYSTEM) -> Any:
+    """A message as it arrives from a GCS (its header says who sent it)."""
+    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=190)
     return mav.parse_char(message.pack(mav))
 
 
-def command(number: int, *params: float) -> Any:
+def command(number: int, *params: float, system: int = GCS_SYSTEM) -> Any:
     values = [*params, *[0.0] * (7 - len(params))]
-    return from_gcs(mavlink.MAVLink_command_long_message(1, 1, number, 0, *values))
+    return from_gcs(mavlink.MAVLink_command_long_message(1, 1, number, 0, *values), system)
 
 
-def heartbeat() -> Any:
+def heartbeat(system: int = GCS_SYSTEM) -> Any:
     return from_gcs(
         mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
-        )
+        ),
+        system,
     )
+
+
+def texts(messages: list[Any]) -> list[str]:
+    return [m.text for m in messages if m.get_type() == "STATUSTEXT"]
 
 
 def sticks(x: int = 0, y: int = 0, z: int = 500, r: int = 0) -> Any:
@@ -153,17 +161,57 @@ def armed_autopilot(now: float = 0.0, **params: float) -> ArduSub:
     return autopilot
 
 
-def test_arming_is_refused_until_the_gcs_has_sent_a_heartbeat() -> None:
+def test_any_ground_station_arms_without_a_heartbeat_from_sysid_mygcs() -> None:
+    """Regression (issue 13): ArduSub has no pre-arm check on the GCS heartbeat, so MAVSDK
+    (system 245, never SYSID_MYGCS) arms it; the simulation answered DENIED."""
     autopilot = ArduSub(Vehicle(Position(0, 0, 10), 0), 0.0)
-    replies = autopilot.receive(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
-    assert replies[0].result == mavlink.MAV_RESULT_DENIED
-    assert replies[1].get_type() == "STATUSTEXT"
-    assert not autopilot.armed
-    autopilot.receive(heartbeat(), 0.0)
-    (ack,) = autopilot.receive(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
-    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    autopilot.receive(heartbeat(OTHER_GCS), 0.0)
+    arm = command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, system=OTHER_GCS)
+    (ack,) = autopilot.receive(arm, 0.0)
+    assert (ack.result, ack.target_system) == (mavlink.MAV_RESULT_ACCEPTED, OTHER_GCS)
     assert autopilot.armed
     assert autopilot.heartbeat().base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    disarm = command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, system=OTHER_GCS)
+    (ack,) = autopilot.receive(disarm, 0.0)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert not autopilot.armed
+
+
+def test_a_failed_depth_sensor_refuses_arming_unless_forced_or_unchecked() -> None:
+    """SITL's SIM_BARO_DISABLE: the one pre-arm failure the simulation has."""
+    autopilot = ArduSub(Vehicle(Position(0, 0, 10), 0), 0.0, params=Params({"SIM_BARO_DISABLE": 1}))
+    ack, text = autopilot.receive(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    assert (ack.result, text.text) == (mavlink.MAV_RESULT_DENIED, "PreArm: Barometer not healthy")
+    assert not autopilot.armed
+    (status,) = [m for m in autopilot.tick(0.0) if m.get_type() == "SYS_STATUS"]
+    assert (
+        not status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    )
+    forced = command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)
+    assert autopilot.receive(forced, 0.0)[0].result == mavlink.MAV_RESULT_ACCEPTED
+    autopilot.receive(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0), 0.0)
+    autopilot.params.set("ARMING_CHECK", 0)
+    (ack,) = autopilot.receive(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_the_gcs_failsafe_starts_only_after_the_first_sysid_mygcs_heartbeat() -> None:
+    """Regression (issue 13): ArduSub's ``failsafe_gcs_check`` never fails safe for a GCS
+    it has never seen; heartbeats of other systems do not count."""
+    autopilot = ArduSub(Vehicle(Position(0, 0, 10), 0), 0.0, params=Params({"FS_PILOT_INPUT": 0}))
+    (ack,) = autopilot.receive(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    timeout = autopilot.params["FS_GCS_TIMEOUT"]
+    later = 0.0
+    for k in range(round(4 * timeout / DT)):  # four timeouts, MAVSDK's heartbeats only
+        later = k * DT
+        autopilot.receive(heartbeat(OTHER_GCS), later)
+        assert not texts(autopilot.tick(later))
+    assert autopilot.armed
+    autopilot.receive(heartbeat(), later)  # the first heartbeat of SYSID_MYGCS
+    assert not texts(autopilot.tick(later + timeout))
+    assert texts(autopilot.tick(later + timeout + DT)) == ["Lost GCS heartbeat"]
+    assert not autopilot.armed
 
 
 def test_unknown_modes_are_unsupported_and_position_modes_need_a_position() -> None:
@@ -205,7 +253,7 @@ def test_sticks_and_position_targets_act_only_in_their_modes() -> None:
 
 
 def test_the_pilot_input_failsafe_warns_or_disarms_once() -> None:
-    timeout = SPECS[1].default
+    timeout = PILOT_TIMEOUT.default
     for action, stays_armed in ((1, True), (2, False)):
         autopilot = armed_autopilot(FS_PILOT_INPUT=action, FS_GCS_ENABLE=0)
         autopilot.receive(sticks(x=500), 0.0)
@@ -250,19 +298,98 @@ def test_streams_follow_their_rates_and_stream_requests() -> None:
 
 def test_parameters_list_read_and_set() -> None:
     autopilot = ArduSub(Vehicle(Position(0, 0, 10), 0), 0.0)
-    listed = autopilot.receive(from_gcs(mavlink.MAVLink_param_request_list_message(1, 1)), 0)
+    request = mavlink.MAVLink_param_request_list_message(1, 1)
+    listed = autopilot.receive(from_gcs(request, OTHER_GCS), 0)
     assert [m.param_id for m in listed] == [spec.name for spec in SPECS]
+    assert [m.param_index for m in listed] == list(range(len(SPECS)))
     assert {m.param_count for m in listed} == {len(SPECS)}
+    # ArduPilot's types: an AP_Int8 is INT8 on the wire, its value the integer as a float.
+    types = {m.param_id: m.param_type for m in listed}
+    assert types["FS_GCS_ENABLE"] == mavlink.MAV_PARAM_TYPE_INT8
+    assert types["SYSID_MYGCS"] == mavlink.MAV_PARAM_TYPE_INT16
+    assert types["ARMING_CHECK"] == mavlink.MAV_PARAM_TYPE_INT32
+    assert types["FS_PILOT_TIMEOUT"] == mavlink.MAV_PARAM_TYPE_REAL32
+    for name in ("SYSID_THISMAV", "SYSID_MYGCS", "FS_GCS_ENABLE", "FS_PILOT_INPUT",
+                 "ARMING_CHECK", "FRAME_CONFIG", "PILOT_SPEED_UP", "WPNAV_SPEED"):  # fmt: skip
+        assert name in types, name
     read = mavlink.MAVLink_param_request_read_message(1, 1, b"FS_PILOT_TIMEOUT", -1)
     (value,) = autopilot.receive(from_gcs(read), 0.0)
-    assert value.param_value == SPECS[1].default
-    too_long = SPECS[1].maximum + 1
-    for wanted, held in ((too_long, SPECS[1].default), (1.5, 1.5)):
+    assert value.param_value == PILOT_TIMEOUT.default
+    by_index = mavlink.MAVLink_param_request_read_message(1, 1, b"", value.param_index)
+    (again,) = autopilot.receive(from_gcs(by_index), 0.0)
+    assert again.param_id == "FS_PILOT_TIMEOUT"
+    too_long = PILOT_TIMEOUT.maximum + 1
+    for wanted, held in ((too_long, PILOT_TIMEOUT.default), (1.5, 1.5)):
         set_ = mavlink.MAVLink_param_set_message(
             1, 1, b"FS_PILOT_TIMEOUT", wanted, mavlink.MAV_PARAM_TYPE_REAL32
         )
         (value,) = autopilot.receive(from_gcs(set_), 0.0)
         assert value.param_value == held
+
+
+def test_the_model_s_figures_are_read_only_parameters() -> None:
+    autopilot = ArduSub(Vehicle(Position(0, 0, 10), 0), 0.0)
+    assert autopilot.params["WPNAV_SPEED"] == PARAMS.max_surge_mps * 100
+    set_ = mavlink.MAVLink_param_set_message(1, 1, b"FRAME_CONFIG", 2, mavlink.MAV_PARAM_TYPE_INT8)
+    value, text = autopilot.receive(from_gcs(set_), 0.0)
+    assert (value.param_id, value.param_value) == ("FRAME_CONFIG", 1)
+    assert text.text == "Param write denied (FRAME_CONFIG)"
+
+
+def test_pilot_speed_up_and_dn_cap_the_heave_stick_in_depth_hold_only() -> None:
+    autopilot = armed_autopilot(PILOT_SPEED_UP=20, PILOT_SPEED_DN=0)
+    top_cm_s = PARAMS.max_heave_mps * 100
+    autopilot.receive(sticks(z=1000), 0.0)  # full climb in MANUAL: thrust, uncapped
+    assert autopilot.vehicle.effort.heave == -1.0
+    autopilot.receive(from_gcs(mavlink.MAVLink_set_mode_message(1, 1, Mode.ALT_HOLD)), 0.0)
+    autopilot.receive(sticks(z=1000), 0.0)
+    assert autopilot.vehicle.effort.heave == pytest.approx(-20 / top_cm_s)
+    autopilot.receive(sticks(z=0), 0.0)  # PILOT_SPEED_DN 0: as PILOT_SPEED_UP
+    assert autopilot.vehicle.effort.heave == pytest.approx(20 / top_cm_s)
+
+
+def test_autopilot_version_on_request_and_unsupported_commands() -> None:
+    """What MAVSDK and QGroundControl ask on connection."""
+    autopilot = ArduSub(Vehicle(Position(0, 0, 10), 0), 0.0)
+    request = command(
+        mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, system=OTHER_GCS
+    )
+    ack, version = autopilot.receive(request, 0.0)
+    assert (ack.command, ack.result) == (mavlink.MAV_CMD_REQUEST_MESSAGE, 0)
+    assert version.get_type() == "AUTOPILOT_VERSION"
+    major, minor, patch = ARDUSUB_VERSION
+    assert version.flight_sw_version >> 8 == (major << 16) | (minor << 8) | patch
+    assert version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    old = command(mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1, system=OTHER_GCS)
+    ack, again = autopilot.receive(old, 0.0)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert again.get_type() == "AUTOPILOT_VERSION"
+    # COMMAND_INT takes the same commands
+    as_int = from_gcs(
+        mavlink.MAVLink_command_int_message(
+            1, 1, 0, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 0,
+            mavlink.MAVLINK_MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0,
+        )
+    )  # fmt: skip
+    ack, beat = autopilot.receive(as_int, 0.0)
+    assert (ack.result, beat.get_type()) == (mavlink.MAV_RESULT_ACCEPTED, "HEARTBEAT")
+    for unsupported in (
+        command(mavlink.MAV_CMD_NAV_TAKEOFF),
+        command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION),
+        command(
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1e6
+        ),
+    ):
+        (ack,) = autopilot.receive(unsupported, 0.0)
+        assert ack.result == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_sysid_thismav_is_the_system_id_it_answers_as() -> None:
+    autopilot = ArduSub(Vehicle(Position(0, 0, 10), 0), 0.0, params=Params({"SYSID_THISMAV": 2}))
+    assert autopilot.system == 2
+    assert autopilot.receive(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0) == []
+    assert autopilot.autopilot_version().uid == 2
 
 
 # -- the command, as a process -----------------------------------------------------------
@@ -382,8 +509,8 @@ def start() -> Iterator[Callable[..., Started]]:
     """Start ``umci vehicle-sim ARGS`` sending to a fresh :class:`Gcs`; wait for its heartbeat."""
     started: list[Started] = []
 
-    def run(*args: str, heartbeats: bool = True) -> Started:
-        gcs = Gcs(heartbeats=heartbeats)
+    def run(*args: str, heartbeats: bool = True, system: int = GCS_SYSTEM) -> Started:
+        gcs = Gcs(heartbeats=heartbeats, system=system)
         proc = subprocess.Popen(
             [sys.executable, "-m", "umci", "vehicle-sim",
              "--mavlink", f"udpout:127.0.0.1:{gcs.port}", *args],
@@ -395,7 +522,8 @@ def start() -> Iterator[Callable[..., Started]]:
 
     yield run
     for s in started:
-        s.output = stop(s.proc)
+        if s.proc.returncode is None:  # a test may have stopped it to read its log
+            s.output = stop(s.proc)
         s.gcs.close()
 
 
@@ -429,19 +557,22 @@ def test_modes_round_trip_with_acks(start: Callable[..., Started]) -> None:
     gcs.heartbeat_shows(Mode.GUIDED, armed=False)
 
 
-def test_arm_and_disarm_with_acks_once_the_gcs_has_a_heartbeat(
+def test_another_ground_station_arms_and_disarms_and_no_gcs_failsafe_fires(
     start: Callable[..., Started],
 ) -> None:
-    vehicle = start(heartbeats=False)
+    timeout = 0.5
+    vehicle = start("--param", f"FS_GCS_TIMEOUT={timeout}", system=OTHER_GCS)
     gcs = vehicle.gcs
-    assert gcs.arm(True).result == mavlink.MAV_RESULT_DENIED
-    gcs.heartbeats = True
     gcs.sticks = (0, 0, 500, 0)
-    gcs.pump(lambda: False, 0.5)
     assert gcs.arm(True).result == mavlink.MAV_RESULT_ACCEPTED
+    gcs.pump(lambda: False, 3 * timeout)  # heartbeats of system 245 only
     gcs.heartbeat_shows(Mode.MANUAL, armed=True)
     assert gcs.arm(False).result == mavlink.MAV_RESULT_ACCEPTED
     gcs.heartbeat_shows(Mode.MANUAL, armed=False)
+    vehicle.output = stop(vehicle.proc)
+    assert "ground station system 245 heard" in vehicle.output
+    assert "armed by system 245" in vehicle.output
+    assert "GCS failsafe:" not in vehicle.output
 
 
 def drive(gcs: Gcs, sticks: tuple[int, int, int, int], seconds: float) -> None:
@@ -494,7 +625,7 @@ def test_the_pilot_input_failsafe_disarms_when_manual_control_stops(
 ) -> None:
     vehicle = start()
     gcs = vehicle.gcs
-    timeout = SPECS[1].minimum * 5
+    timeout = PILOT_TIMEOUT.minimum * 5
     gcs.link.mav.param_set_send(1, 1, b"FS_PILOT_TIMEOUT", timeout, mavlink.MAV_PARAM_TYPE_REAL32)
     echo = gcs.wait("PARAM_VALUE", where=lambda m: m.param_id == "FS_PILOT_TIMEOUT")
     assert echo.param_value == pytest.approx(timeout)
@@ -593,4 +724,4 @@ def test_through_mavproxy_a_gcs_sees_the_submarine_changes_mode_arms_and_drives(
     assert "Mode ALT_HOLD" in shown, proxy_output
     assert shown.index("ARMED") < shown.index("DISARMED"), proxy_output
     assert "mode MANUAL -> ALT_HOLD" in vehicle_output
-    assert "armed by command" in vehicle_output
+    assert "armed by system 255" in vehicle_output

@@ -41,9 +41,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
             "It sends HEARTBEAT (MAV_TYPE_SUBMARINE, ArduPilot, the ArduSub mode as "
             "custom_mode, SAFETY_ARMED when armed) at 1 Hz and streams telemetry; it "
             "answers SET_MODE and MAV_CMD_DO_SET_MODE (STABILIZE 0, ACRO 1, ALT_HOLD 2, "
-            "GUIDED 4, POSHOLD 16, MANUAL 19), MAV_CMD_COMPONENT_ARM_DISARM (arming needs a "
-            "heartbeat from the GCS, system SYSID_MYGCS), REQUEST_DATA_STREAM, "
-            "MAV_CMD_SET_MESSAGE_INTERVAL and the parameter protocol; MANUAL_CONTROL flies "
+            "GUIDED 4, POSHOLD 16, MANUAL 19), MAV_CMD_COMPONENT_ARM_DISARM, "
+            "REQUEST_DATA_STREAM, MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE "
+            "(AUTOPILOT_VERSION, HEARTBEAT, the streams) and the parameter protocol, from a "
+            "ground station of any system id (MAVSDK's 245, QGroundControl's 255); the GCS "
+            "failsafe watches system SYSID_MYGCS once it has heard it. MANUAL_CONTROL flies "
             "it when armed in MANUAL, STABILIZE, ACRO, ALT_HOLD or POSHOLD, "
             "SET_POSITION_TARGET_LOCAL_NED in GUIDED. It starts disarmed in MANUAL. "
             "With --name it starts at that scenario node's pose and publishes its true "
@@ -116,7 +118,7 @@ def run_vehicle_sim(args: argparse.Namespace) -> int:
     pose = node.pose if node is not None else config.Pose()
     vehicle = Vehicle(Position(pose.north_m, pose.east_m, pose.down_m), pose.yaw_deg)
     stop = _stop_on_signals()
-    link = open_link(connection)
+    link = open_link(connection, system=int(params["SYSID_THISMAV"]))
     session = None
     try:
         autopilot = ArduSub(

@@ -1,8 +1,9 @@
 """An ArduSub-like MAVLink endpoint with no I/O: messages and the time in, messages out.
 
 :class:`ArduSub` answers what a ground station or companion computer sends a BlueROV
-(heartbeats, modes, arming, MANUAL_CONTROL, GUIDED position targets, stream rates,
-parameters) the way ArduSub does, drives the shared vehicle model
+(heartbeats, modes, arming, MANUAL_CONTROL, GUIDED position targets, stream rates and
+message requests, AUTOPILOT_VERSION, parameters) the way ArduSub does, to a ground
+station of any system id, drives the shared vehicle model
 (:class:`umci.simnet.vehicle.Vehicle`) and, from :meth:`ArduSub.tick`, emits the
 heartbeat, the telemetry streams and the failsafes' STATUSTEXTs. Because nothing here
 touches a socket, every rule can be tested by handing it pymavlink message objects;
@@ -24,15 +25,24 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from umci.simnet.vehicle import Effort, Hold, Vehicle
 from umci.stack.recovery import Position
-from umci.vehicle.params import DEFAULT_RATES, FS_DISABLED, FS_DISARM, Params
+from umci.vehicle.params import (
+    ARMING_CHECK_ALL,
+    ARMING_CHECK_BARO,
+    DEFAULT_RATES,
+    FS_DISABLED,
+    FS_DISARM,
+    Params,
+)
 
 log = logging.getLogger("umci.vehicle")
 
 Message = Any
 """A pymavlink message object (``mavlink.MAVLink_*_message``)."""
 
-#: COMMAND_LONG param2 that skips the arming checks (ArduPilot's "force").
+#: COMMAND_LONG param2 that skips the pre-arm checks (ArduPilot's "force").
 FORCE_ARM_MAGIC = 21196
+#: What ArduPilot says when its barometer (ArduSub's depth sensor) fails the pre-arm check.
+BARO_PREARM = "PreArm: Barometer not healthy"
 #: MANUAL_CONTROL: x, y, r span -1000..1000; z spans 0..1000 with 500 neutral.
 STICK_RANGE = 1000
 Z_NEUTRAL = 500
@@ -79,6 +89,27 @@ STREAM_GROUPS = {
 }
 HEARTBEAT_S = 1.0
 
+#: AUTOPILOT_VERSION: the ArduSub release whose parameters and rules the vehicle follows,
+#: as ArduPilot encodes it (major, minor, patch, then FIRMWARE_VERSION_TYPE_OFFICIAL).
+ARDUSUB_VERSION = (4, 5, 0)
+FLIGHT_SW_VERSION = (
+    (ARDUSUB_VERSION[0] << 24)
+    | (ARDUSUB_VERSION[1] << 16)
+    | (ARDUSUB_VERSION[2] << 8)
+    | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+)
+#: Where ArduPilot puts the first 8 characters of its git hash: who built this one.
+FLIGHT_CUSTOM_VERSION = b"umci-sim"
+#: What it can do, as a ground station reads it: MAVLink 2, floats for parameters with
+#: integers cast (C cast, ArduPilot's encoding), COMMAND_INT, local position targets.
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+)
+
 #: SYS_STATUS: the sensors a BlueROV has (IMU, compass, depth sensor, battery, motors).
 SENSORS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -109,11 +140,12 @@ class ArduSub:
         params: Params | None = None,
         rates: dict[str, float] | None = None,
         position_estimate: bool = True,
-        system: int = 1,
     ):
         self.vehicle = vehicle
         self.params = params or Params()
-        self.system = system
+        #: As ArduSub reads SYSID_THISMAV at boot: a later PARAM_SET takes effect at
+        #: the next start.
+        self.system = int(self.params["SYSID_THISMAV"])
         self.position_estimate = position_estimate
         self.mode = Mode.MANUAL
         self.boot = now
@@ -125,6 +157,8 @@ class ArduSub:
         self._heartbeat_due = now
         self.last_pilot_input: float | None = None
         self.last_gcs_heartbeat: float | None = None
+        #: Ground stations heard (system ids), for the log.
+        self.ground_stations: set[int] = set()
         self.pilot_failsafe = False
         self.gcs_failsafe = False
         vehicle.arm(False)
@@ -133,6 +167,7 @@ class ArduSub:
             "HEARTBEAT": self._on_heartbeat,
             "SET_MODE": self._on_set_mode,
             "COMMAND_LONG": self._on_command,
+            "COMMAND_INT": self._on_command,
             "MANUAL_CONTROL": self._on_manual_control,
             "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target,
             "REQUEST_DATA_STREAM": self._on_request_data_stream,
@@ -157,10 +192,21 @@ class ArduSub:
         return handler(message, now)
 
     def _on_heartbeat(self, message: Message, now: float) -> list[Message]:
-        if message.get_srcSystem() != int(self.params["SYSID_MYGCS"]):
+        """Remember the heartbeats of SYSID_MYGCS: the first one starts the GCS failsafe
+        (ArduSub's ``failsafe_gcs_check``: a GCS never seen is never lost). Other ground
+        stations are answered all the same; their heartbeats only go to the log."""
+        system, mygcs = message.get_srcSystem(), int(self.params["SYSID_MYGCS"])
+        if message.type == mavlink.MAV_TYPE_GCS and system not in self.ground_stations:
+            self.ground_stations.add(system)
+            if system != mygcs:
+                log.info(
+                    "ground station system %d heard (not SYSID_MYGCS %d: the GCS failsafe "
+                    "does not watch it)", system, mygcs,
+                )  # fmt: skip
+        if system != mygcs:
             return []
         if self.last_gcs_heartbeat is None:
-            log.info("GCS heartbeat from system %d", message.get_srcSystem())
+            log.info("GCS heartbeat from system %d: the GCS failsafe watches it now", system)
         self.last_gcs_heartbeat = now
         if self.gcs_failsafe:
             self.gcs_failsafe = False
@@ -194,32 +240,46 @@ class ArduSub:
         return ACCEPTED
 
     def _on_command(self, message: Message, now: float) -> list[Message]:
-        command = message.command
+        """COMMAND_LONG or COMMAND_INT (the same first two parameters): the acknowledgement,
+        then what the command asked for."""
+        command, param1, param2 = message.command, message.param1, message.param2
+        replies: list[Message] = []
         if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            result = self._arm(message.param1 == 1, message.param2 == FORCE_ARM_MAGIC, now)
-            replies = [] if result == ACCEPTED else [self._denied_text()]
+            result, replies = self._arm(message, now)
         elif command == mavlink.MAV_CMD_DO_SET_MODE:
-            result, replies = self._change_mode(int(message.param1), int(message.param2)), []
+            result = self._change_mode(int(param1), int(param2))
         elif command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result, replies = self._set_interval(int(message.param1), message.param2, now), []
+            result = self._set_interval(int(param1), param2, now)
         elif command == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            replies = self._one_message(int(message.param1), now)
+            replies = self._one_message(int(param1), now)
             result = ACCEPTED if replies else UNSUPPORTED
+        elif command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            # The older request for the same message; MAVSDK falls back to it.
+            replies, result = [self.autopilot_version()], ACCEPTED
         else:
-            result, replies = UNSUPPORTED, []
+            log.debug("command %d from system %d unsupported", command, message.get_srcSystem())
+            result = UNSUPPORTED
         return [_ack(message, command, result), *replies]
 
-    def _arm(self, arm: bool, force: bool, now: float) -> int:
+    def _arm(self, message: Message, now: float) -> tuple[int, list[Message]]:
+        """Arm or disarm for any ground station (also when already so). ArduSub's pre-arm
+        checks are about its sensors, not about a GCS heartbeat; the one sensor the
+        simulation can fail is the depth sensor (SIM_BARO_DISABLE)."""
+        arm = message.param1 == 1
         if arm == self.armed:
-            return ACCEPTED
-        if arm and not force and self.last_gcs_heartbeat is None:
-            log.warning("arming refused: no heartbeat from the GCS (SYSID_MYGCS) yet")
-            return DENIED
-        self._set_armed(arm, now, "by command")
-        return ACCEPTED
+            return ACCEPTED, []
+        if arm and message.param2 != FORCE_ARM_MAGIC and not self._baro_passes():
+            log.warning("arming refused: %s", BARO_PREARM)
+            return DENIED, [_text(mavlink.MAV_SEVERITY_CRITICAL, BARO_PREARM)]
+        self._set_armed(arm, now, f"by system {message.get_srcSystem()}")
+        return ACCEPTED, []
 
-    def _denied_text(self) -> Message:
-        return _text(mavlink.MAV_SEVERITY_CRITICAL, "PreArm: no GCS heartbeat")
+    def _baro_passes(self) -> bool:
+        """The barometer's pre-arm check, if ARMING_CHECK asks for it."""
+        checks = int(self.params["ARMING_CHECK"])
+        if not checks & (ARMING_CHECK_ALL | ARMING_CHECK_BARO):
+            return True
+        return not self.params["SIM_BARO_DISABLE"]
 
     def _set_armed(self, arm: bool, now: float, why: str) -> None:
         log.info("%s %s (mode %s)", "armed" if arm else "disarmed", why, self.mode.name)
@@ -240,10 +300,22 @@ class ArduSub:
             self.vehicle.effort = Effort(
                 surge=message.x / STICK_RANGE,
                 sway=message.y / STICK_RANGE,
-                heave=-(message.z - Z_NEUTRAL) / Z_NEUTRAL,  # z above neutral climbs
+                heave=self._heave(-(message.z - Z_NEUTRAL) / Z_NEUTRAL),  # above 500 climbs
                 yaw=message.r / STICK_RANGE,
             )
         return []
+
+    def _heave(self, stick: float) -> float:
+        """The heave effort of a stick (-1 climb .. 1 dive). In the depth-hold modes it asks
+        a rate, a full stick the lesser of the model's top heave speed and PILOT_SPEED_UP
+        (climbing) or PILOT_SPEED_DN (diving; 0: as up), as ArduSub caps it; elsewhere it
+        is thrust."""
+        if not HOLDS[self.mode] & Hold.DEPTH:
+            return stick
+        up = self.params["PILOT_SPEED_UP"]
+        cm_s = up if stick < 0 else (self.params["PILOT_SPEED_DN"] or up)
+        top_cm_s = self.vehicle.params.heave.top_speed * 100
+        return stick * min(1.0, cm_s / top_cm_s)
 
     def _on_position_target(self, message: Message, now: float) -> list[Message]:
         if self.mode != Mode.GUIDED:
@@ -301,6 +373,8 @@ class ArduSub:
     def _one_message(self, message_id: int, now: float) -> list[Message]:
         if message_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             return [self.heartbeat()]
+        if message_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return [self.autopilot_version()]
         name = _message_name(message_id)
         return [self._telemetry(name, now)] if name in self.intervals else []
 
@@ -320,12 +394,15 @@ class ArduSub:
         if name not in self.params.values:
             log.warning("PARAM_SET ignored: %s", self.params.explain(name, value))
             return []
+        replies = []
         if self.params.set(name, value):
             log.info("%s = %g", name, self.params[name])
         else:
             log.warning("PARAM_SET refused: %s", self.params.explain(name, value))
+            if self.params.specs[name].read_only:
+                replies.append(_text(mavlink.MAV_SEVERITY_WARNING, f"Param write denied ({name})"))
         # The reply carries the value now held: a refused set shows the old one.
-        return [self.params.value_message(name)]
+        return [self.params.value_message(name), *replies]
 
     # -- what goes out on its own ----------------------------------------------------
 
@@ -397,6 +474,14 @@ class ArduSub:
             int(self.mode), state, 3,
         )  # fmt: skip
 
+    def autopilot_version(self) -> Message:
+        """AUTOPILOT_VERSION, which ground stations ask for on connection: what the vehicle
+        can do (:data:`CAPABILITIES`) and which ArduSub it behaves as."""
+        return mavlink.MAVLink_autopilot_version_message(
+            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, FLIGHT_CUSTOM_VERSION,
+            b"\0" * 8, b"\0" * 8, 0, 0, self.system,
+        )  # fmt: skip
+
     def _telemetry(self, name: str, now: float) -> Message | None:
         v = self.vehicle
         ms = int((now - self.boot) * 1000) & 0xFFFFFFFF
@@ -416,8 +501,11 @@ class ArduSub:
             return mavlink.MAVLink_vfr_hud_message(
                 speed, speed, v.heading_deg, throttle, -v.down, -down
             )
+        health = HEALTH
+        if self.params["SIM_BARO_DISABLE"]:
+            health &= ~mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
         return mavlink.MAVLink_sys_status_message(
-            SENSORS, SENSORS, HEALTH, 0, BATTERY_MV, -1, -1, 0, 0, 0, 0, 0, 0
+            SENSORS, SENSORS, health, 0, BATTERY_MV, -1, -1, 0, 0, 0, 0, 0, 0
         )
 
 

@@ -1,4 +1,8 @@
-"""The virtual-time simulator on the MERBOTS scenario: determinism, losses, orders, recovery."""
+"""The virtual-time simulator on the MERBOTS scenario: determinism, losses, orders, recovery.
+
+The command runs the embedded TWINBOT when given no scenario, so the tests of MERBOTS name
+deploy/merbots.yaml.
+"""
 
 from __future__ import annotations
 
@@ -91,17 +95,30 @@ def test_the_paper_profile_cannot_relay() -> None:
 def test_umci_sim_command(tmp_path) -> None:  # type: ignore[no-untyped-def]
     trace = tmp_path / "trace.jsonl"
     result = run_umci(
-        "sim", "--duration", "60", "--profile", "paper", "--json", "--trace", str(trace)
-    )
+        "sim", "deploy/merbots.yaml", "--duration", "60", "--profile", "paper", "--json",
+        "--trace", str(trace),
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["profile"] == "paper"
     assert report["links"]["operator->bluerov"]["iat_ms_mean"] == pytest.approx(640, abs=1)
     events = [json.loads(line) for line in trace.read_text().splitlines()]
     assert {"tx", "rx"} <= {e["event"] for e in events}
-    text = run_umci("sim", "--duration", "30")
+    text = run_umci("sim", "deploy/merbots.yaml", "--duration", "30")
     assert text.returncode == 0
     assert "bluerov->operator" in text.stdout
+
+
+def test_umci_sim_runs_the_embedded_twinbot_with_no_scenario() -> None:
+    """Like umci swarm and umci config show: no file means the embedded TWINBOT."""
+    default = run_umci("sim", "--duration", "30", "--json")
+    named = run_umci("sim", "deploy/twinbot.yaml", "--duration", "30", "--json")
+    assert default.returncode == named.returncode == 0, default.stderr + named.stderr
+    assert default.stderr == ""  # the embedded scenario warns of nothing
+    report = json.loads(default.stdout)
+    assert report["scenario"] == "twinbot"
+    assert without_wall_time(report) == without_wall_time(json.loads(named.stdout))
+    assert "TWINBOT" in run_umci("sim", "--help").stdout
 
 
 def test_default_profile_beats_the_paper_at_the_papers_bit_error_rate() -> None:

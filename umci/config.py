@@ -24,6 +24,7 @@ import os
 import re
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from importlib import resources
+from itertools import pairwise
 from pathlib import Path
 from types import MappingProxyType
 from typing import Annotated, Any
@@ -43,6 +44,7 @@ from pydantic_core import ErrorDetails
 from umci import keys
 from umci.errors import ConfigError
 from umci.expr import compile_expr
+from umci.stack.frame import FORMATS
 from umci.stack.orders import CM_PER_M, POSITION_LIMIT_CM
 
 #: The operator's address; ROVs have 1..14.
@@ -840,6 +842,82 @@ def _check_reaches_operator(
             ("nodes", index_of[top]),
             top,
         )
+
+
+# ---------------------------------------------------------------------------------------
+# Warnings: what loads but cannot work as placed
+#
+# A scenario can be valid and still leave a ROV silent from the first second: its link's
+# two ends start farther apart than the modem reaches (or closer than its minimum), or
+# the bit error rate there lets nothing through. Nothing moves a ROV that hears no
+# order, so in virtual time it stays silent for the whole run. These are warnings, not
+# errors: a scenario may mean it (a ROV that a pilot brings into range in real time).
+
+#: The shortest frame on any link: the smallest framing's overhead and one payload byte.
+_SHORTEST_FRAME_BITS = 8 * min(fmt.size(1) for fmt in FORMATS.values())
+#: Below this chance of arriving intact, a frame "never" gets through.
+_HOPELESS_FRAME_ODDS = 1e-6
+
+
+def scenario_warnings(scenario: Scenario) -> list[str]:
+    """One line per problem of the start poses, for ``umci config check`` and the runtimes.
+
+    First every hop (a link's master and one of the nodes it polls) that carries
+    nothing at the start: out of the modem's range window, or a bit error rate at which
+    not one frame in a million arrives intact (the shortest frame, so no frame does
+    better), or a rate that cannot be computed there. Then every ROV whose path to the
+    operator crosses such a hop, since the operator can never hear it.
+    """
+    dead: dict[tuple[str, str], str] = {}
+    lines: list[str] = []
+    for link in scenario.links:
+        modem = scenario.modems[link.modem]
+        master = scenario.node(link.master)
+        for name in link.nodes:
+            if name == link.master:
+                continue
+            distance = master.pose.distance_to(scenario.node(name).pose)
+            problem = _hop_problem(link.modem, modem, distance)
+            if problem is not None:
+                dead[(link.master, name)] = link.name
+                lines.append(
+                    f"link {link.name}: {name} starts {_metres(distance)} from {link.master}, "
+                    f"{problem}"
+                )
+    for rov in scenario.rovs:
+        crossed = [dead[hop] for hop in pairwise(scenario.path_to(rov.name)) if hop in dead]
+        if crossed:
+            verb = "carries" if len(crossed) == 1 else "carry"
+            lines.append(
+                f"ROV {rov.name} can never be heard: its path to the operator crosses "
+                f"{', '.join(crossed)}, which {verb} nothing at the start poses"
+            )
+    return lines
+
+
+def _metres(value: float) -> str:
+    """``9.06 m``, ``0.952 m``, ``1134 m``: three figures, never an exponent."""
+    return f"{value:.3g} m" if value < 1000 else f"{value:.0f} m"
+
+
+def _hop_problem(name: str, modem: ModemModel, distance: float) -> str | None:
+    """Why a hop ``distance`` metres long carries nothing on modem ``name``, or None."""
+    reach = modem.effective_max_range_m
+    if distance > reach:
+        murk = f" at {modem.turbidity_ntu:g} NTU" if reach < modem.max_range_m else ""
+        return f"beyond the {name} modem's range of {_metres(reach)}{murk}"
+    if distance < modem.min_range_m:
+        return f"closer than the {name} modem's minimum range of {_metres(modem.min_range_m)}"
+    try:
+        rate = modem.ber_function()(distance)
+    except (ArithmeticError, ValueError) as exc:
+        return f"where the {name} modem's bit error rate cannot be evaluated: {exc}"
+    if math.isnan(rate):
+        return f"where the {name} modem's bit error rate is not a number"
+    ber = min(max(rate, 0.0), 1.0)  # as the channel takes it
+    if (1.0 - ber) ** _SHORTEST_FRAME_BITS < _HOPELESS_FRAME_ODDS:  # also true for BER 1
+        return f"where the {name} modem's bit error rate is {ber:g}: no frame gets through"
+    return None
 
 
 # ---------------------------------------------------------------------------------------

@@ -2,12 +2,14 @@
 
 ``check`` is what to run after editing a scenario: it either prints the scenario as
 every runtime will see it (defaults filled in, modems resolved, the routing tree
-drawn on top) or one ``FILE:LINE: PATH: MESSAGE`` line per problem.
+drawn on top), with a warning for every ROV its start poses leave silent, or one
+``FILE:LINE: PATH: MESSAGE`` line per problem.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Iterator
 
 from umci import config
@@ -34,7 +36,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="validate a scenario file and print it resolved",
         description=(
             "Validate FILE. On success print its topology tree (as YAML comments) and "
-            "the resolved scenario on standard output and exit 0; otherwise print one "
+            "the resolved scenario on standard output and exit 0, with one line "
+            "FILE: warning: MESSAGE on standard error for each hop that carries nothing "
+            "at the start poses (out of its modem's range, or a hopeless bit error rate) "
+            "and each ROV the operator can therefore never hear; otherwise print one "
             "line per problem, FILE:LINE: PATH: MESSAGE, on standard error and exit 2."
         ),
     )
@@ -68,8 +73,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 
 def run_check(args: argparse.Namespace) -> int:
-    """``umci config check FILE``: a bad file raises ConfigError, which umci.cli reports."""
+    """``umci config check FILE``: a bad file raises ConfigError, which umci.cli reports.
+
+    A file that loads but leaves a ROV silent still exits 0: the warnings say why, and
+    the scenario may mean it (a ROV a pilot brings into range).
+    """
     scenario = config.load_scenario(args.file)
+    for warning in config.scenario_warnings(scenario):
+        print(f"{args.file}: warning: {warning}", file=sys.stderr)
     print(resolved_text(scenario, args.file), end="")
     return EXIT_OK
 

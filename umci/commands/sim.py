@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -32,7 +33,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         metavar="SCENARIO",
         nargs="?",
         type=Path,
-        help="scenario file (default: the built-in MERBOTS one, one ROV on an S100 link)",
+        help=(
+            "scenario file (default: the embedded TWINBOT, as for every other command; "
+            "deploy/merbots.yaml is the paper's one ROV on an S100 link)"
+        ),
     )
     parser.add_argument(
         "--duration", type=float, default=600.0, help="virtual seconds to run (600)"
@@ -70,9 +74,10 @@ def run(args: argparse.Namespace) -> int:
     """Load the scenario, run it, print the report."""
     from umci.simnet.world import SimOptions, simulate  # numba kernels load here, not at startup
 
-    scenario = (
-        config.load_scenario(args.scenario) if args.scenario else config.load_packaged("merbots")
-    )
+    scenario = config.load_scenario(args.scenario) if args.scenario else config.load_default()
+    source = args.scenario or f"built-in {config.DEFAULT_SCENARIO}"
+    for warning in config.scenario_warnings(scenario):  # what umci config check says
+        print(f"{source}: warning: {warning}", file=sys.stderr)
     trace_file: TextIO | None = args.trace.open("w") if args.trace else None
     try:
         trace = (lambda e: trace_file.write(json.dumps(e) + "\n")) if trace_file else None

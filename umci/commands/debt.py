@@ -1,8 +1,9 @@
 """``umci debt``: code a camera image to an exact byte budget, see what a prefix shows, and
 benchmark DEBT against standard codecs.
 
-The codecs (numba-compiled) are imported only when a ``debt`` action runs, so that
-every other ``umci`` command starts without that cost.
+The codecs (numba-compiled), OpenCV and numpy are imported only when a ``debt``
+action runs, so that every other ``umci`` command (every process of a swarm goes
+through this module's ``register``) starts without that cost.
 """
 
 from __future__ import annotations
@@ -11,14 +12,15 @@ import argparse
 import json
 import sys
 from pathlib import Path
-
-import cv2
-import numpy as np
-import numpy.typing as npt
+from typing import TYPE_CHECKING
 
 from umci.errors import DecodeError, EncodeError, UmciError
 
-Image = npt.NDArray[np.uint8]
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    Image = npt.NDArray[np.uint8]
 
 #: The MERBOTS operator GUI's ROI shift range, which the stream header carries.
 MAX_SHIFT = 15
@@ -256,6 +258,9 @@ def _read_image(path: Path, *, colour: bool) -> Image:
     The file is checked first because OpenCV only warns, on standard error, about a
     file it cannot open.
     """
+    import cv2
+    import numpy as np
+
     if not path.is_file():
         raise EncodeError(f"{path}: no such file", field="IN")
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -328,6 +333,8 @@ def _write_bytes(path: Path, data: bytes) -> None:
 
 
 def _write_image(path: Path, image: Image) -> None:
+    import cv2
+
     try:
         written = cv2.imwrite(str(path), image)
     except cv2.error:

@@ -9,10 +9,9 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from umci.simnet.channel import DirectionStats, mean_std
-from umci.simnet.rov import SimRov
 from umci.stack.operator_session import (
     ImageDelivered,
     OperatorEvent,
@@ -20,6 +19,9 @@ from umci.stack.operator_session import (
     OrderUpdate,
     StatusReceived,
 )
+
+if TYPE_CHECKING:  # the report needs no vehicle, camera or codec to be imported
+    from umci.simnet.rov import SimRov
 
 
 @dataclass

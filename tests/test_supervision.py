@@ -307,3 +307,29 @@ def test_the_swarm_drops_garbage_on_the_keys_it_reads(zenoh_router: str, tmp_pat
         "state_unknown": 1,
     }
     assert swarm.report()["rovs"]["bluerov"]["images_delivered"] == 1
+
+
+def test_the_memory_of_a_process_group_is_summed_from_proc() -> None:
+    """The report's children_rss_mb sums every process of the children's groups: here
+    a group of two processes holding 64 MB between them."""
+    from umci.runtime.swarm import group_rss_mb
+
+    hold = "import sys, time; block = bytearray(32 << 20); print(1, flush=True); time.sleep(60)"
+    leader = subprocess.Popen(
+        [sys.executable, "-c", hold], stdout=subprocess.PIPE, preexec_fn=os.setpgrp
+    )
+    member = subprocess.Popen(
+        [sys.executable, "-c", hold],
+        stdout=subprocess.PIPE,
+        preexec_fn=lambda: os.setpgid(0, leader.pid),
+    )
+    try:
+        for proc in (leader, member):
+            assert proc.stdout is not None
+            assert proc.stdout.readline() == b"1\n"  # its 32 MB are resident now
+        assert 64 < group_rss_mb([leader.pid]) < 64 + 2 * 64  # plus two interpreters
+        assert group_rss_mb([member.pid]) == 0  # no group of that number
+    finally:
+        for proc in (leader, member):
+            proc.kill()
+            proc.wait()

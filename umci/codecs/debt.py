@@ -19,13 +19,13 @@ bitplane-coded coefficients (:mod:`umci.codecs.bitplane`) of a CDF 9/7 transform
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from umci.codecs import bitplane, priors, wavelet
+from umci.codecs import bitplane, compiled, priors, wavelet
 from umci.errors import DecodeError, EncodeError
 from umci.stack.bits import Field, Layout, flag, reserved
 
@@ -504,12 +504,21 @@ def _to_image(planes: list[np.ndarray], info: StreamInfo) -> np.ndarray:
     return cv2.cvtColor(np.dstack([pixels[0], cr, cb]), cv2.COLOR_YCrCb2BGR)
 
 
-def warm_up() -> None:
-    """Load (or compile) the coder's kernels now.
+def warm_up(report: Callable[[compiled.Phase], None] = lambda phase: None) -> bool:
+    """Load (or compile) the coder's kernels now; True when this process compiled them.
 
     The first encode or decode of a process takes about half a second while numba
-    loads its cache; a real-time agent calls this before its first cycle rather
-    than be that late with a reply.
+    loads its cache (13 s or more to compile it on a fresh install); a real-time agent
+    calls this before its first cycle rather than be that late with a reply. Never
+    two processes compile at once (:func:`umci.codecs.compiled.once`): one compiles,
+    the others wait and load. ``report`` hears whether it waits, compiles or loads.
     """
+    return compiled.once(_exercise, report)
+
+
+def _exercise() -> None:
+    """Call every kernel once: a budget that runs out (the usual case) and one that
+    codes every plane (the encoder's flush), both decoded."""
     texture = np.add.outer(np.arange(32), 3 * np.arange(32)).astype(np.uint8)
     decode(encode(texture, 64))
+    decode(encode(texture, 4096))

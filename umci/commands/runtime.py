@@ -357,8 +357,11 @@ def register_swarm(subparsers: Any) -> None:
             "link, and every node, as child processes on this computer; restart any that "
             "dies; show a live table of the ROVs (statuses, positions, images) on stderr; "
             "at the end (--duration, Ctrl-C or SIGTERM) stop them all and print a report "
-            "(the JSON schema of umci sim with --json). Each child's output goes to a log "
-            "file (--logs). With no scenario, the built-in TWINBOT."
+            "(the JSON schema of umci sim with --json, with each ROV's first_status_s and "
+            "first_image_s: seconds from the command). Each child's output goes to a log "
+            "file (--logs). Before any node it compiles the image coder's kernels once "
+            "(a fresh install: about 15 s, said on stderr; later runs load them in under a "
+            "second). With no scenario, the built-in TWINBOT."
         ),
     )
     swarm.add_argument("scenario", metavar="SCENARIO", nargs="?", type=Path, help="scenario file")
@@ -387,8 +390,9 @@ def run_swarm(args: argparse.Namespace) -> int:
     import tempfile
     import time
 
-    from umci.runtime.swarm import Swarm
+    from umci.runtime.swarm import Swarm, process_started
 
+    command_started = process_started()
     logs = args.logs or Path(tempfile.mkdtemp(prefix="umci-swarm-"))
     logs.mkdir(parents=True, exist_ok=True)
     path = args.scenario
@@ -396,23 +400,39 @@ def run_swarm(args: argparse.Namespace) -> int:
         path = logs / "scenario.yaml"
         path.write_text(config.packaged_text())
     scenario = config.load_scenario(path)
+    for warning in config.scenario_warnings(scenario):  # what umci config check says
+        print(f"{path}: warning: {warning}", file=sys.stderr)
     stop = _stop_on_signals()
-    swarm = Swarm(scenario, path, args.listen, logs, emulated=args.modems == "emulated")
+    swarm = Swarm(
+        scenario,
+        path,
+        args.listen,
+        logs,
+        emulated=args.modems == "emulated",
+        command_started=command_started,
+    )
+
+    def say(line: str) -> None:
+        print(f"umci swarm: {line}", file=sys.stderr, flush=True)
+
     try:
-        # A router that cannot listen raises here, one line, before any other child.
-        swarm.start()
-        print(f"umci swarm: {scenario.swarm}, {len(swarm.children)} processes, router on "
-              f"{args.listen}, logs in {logs}", file=sys.stderr, flush=True)  # fmt: skip
-        deadline = None if args.duration is None else time.monotonic() + args.duration
-        with _live_table(swarm) as refresh:
-            shown = 0.0
-            while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
-                for note in swarm.supervise():
-                    print(f"umci swarm: {note}", file=sys.stderr, flush=True)
-                if time.monotonic() - shown >= TABLE_INTERVAL_S:
-                    refresh()
-                    shown = time.monotonic()
-                stop.wait(SUPERVISE_INTERVAL_S)
+        # The kernels compile (or load) first, then a router that cannot listen raises
+        # here, one line, before any other child. False: stopped while compiling.
+        if swarm.start(say, stop):
+            say(
+                f"{scenario.swarm}, {len(swarm.children)} processes, router on {args.listen}, "
+                f"logs in {logs}"
+            )
+            deadline = None if args.duration is None else time.monotonic() + args.duration
+            with _live_table(swarm) as refresh:
+                shown = 0.0
+                while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+                    for note in swarm.supervise():
+                        say(note)
+                    if time.monotonic() - shown >= TABLE_INTERVAL_S:
+                        refresh()
+                        shown = time.monotonic()
+                    stop.wait(SUPERVISE_INTERVAL_S)
     finally:
         swarm.stop()
     report = swarm.report()
@@ -472,11 +492,17 @@ def _live_table(swarm: Any) -> Any:
 def _swarm_summary(report: dict[str, Any]) -> str:
     lines = [f"{report['scenario']}: {report['wall_seconds']:g} s in real time"]
     for name, rov in report["rovs"].items():
+        first = rov.get("first_status_s")
         lines.append(
             f"  {name} ({rov['hops']} hops): status every {rov['status_interval_s_mean']:g} s "
-            f"(max {rov['status_interval_s_max']:g}), {rov['images_delivered']} images "
+            f"(max {rov['status_interval_s_max']:g}, first after "
+            f"{'-' if first is None else f'{first:g} s'}), {rov['images_delivered']} images "
             f"({rov['image_goodput_bps']:g} bit/s)"
         )
+    lines.append(
+        f"  children: {report['children_rss_mb']:g} MB resident at the peak, "
+        f"{report['cpu_fraction']:.0%} of the cores"
+    )
     if report["restarts"]:
         lines.append(f"  restarts: {report['restarts']}")
     return "\n".join(lines)

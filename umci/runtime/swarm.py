@@ -22,6 +22,14 @@ the group after the children's orderly SIGTERM. The group also keeps Ctrl-C at t
 terminal to the supervisor, which then stops the children in order (the nodes
 before the channel service and the router), rather than to every process at once.
 
+Before any node, a child of its own compiles DEBT's kernels (or, with numba's cache
+warm, loads them in under a second) and the swarm waits for it: on a fresh install
+the nodes would otherwise each compile them at once on the same cores (six did for
+105 s before the first status). The router and the other children, which do not use
+the coder, start meanwhile. The terminal says so and counts the kernels done.
+Nodes that load the kernels afterwards find the cache warm; should another process
+compile at the same time, :mod:`umci.codecs.compiled` makes each wait for it.
+
 The router starts first and alone: a swarm whose router cannot listen (the port of
 another swarm) stops with one line before any other child could join that other
 swarm under the same keys.
@@ -32,9 +40,11 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import json
 import logging
 import math
 import os
+import queue
 import re
 import signal
 import socket
@@ -72,6 +82,8 @@ STATS_TIMEOUT_S = 5.0
 ROUTER_START_TIMEOUT_S = 30.0
 #: What ``umci router`` prints once it listens; the swarm waits for it in its log.
 ROUTER_READY = "umci router: listening on"
+#: How often the supervisor sums its children's memory for the report's peak.
+RSS_SAMPLE_S = 1.0
 #: The largest status, image or state sample the swarm reads: an image (the largest,
 #: with its DEBT bytes and PNG) is tens of kilobytes; more is not one of the nodes'.
 MAX_SAMPLE_BYTES = 1 << 20
@@ -80,6 +92,11 @@ MAX_SAMPLE_BYTES = 1 << 20
 KEEPER = ["/bin/sh", "-c", "read line; kill -s KILL 0"]
 #: Linux's prctl option that asks for a signal when the parent thread exits.
 PR_SET_PDEATHSIG = 1
+#: The child that compiles (or loads) DEBT's kernels before any node starts; it says
+#: what it does as JSON lines on stdout (:func:`umci.codecs.compiled.main`).
+WARM_UP = [sys.executable, "-m", "umci.codecs.compiled"]
+#: How often the terminal hears how far a cold compile is.
+PROGRESS_INTERVAL_S = 2.0
 
 log = logging.getLogger(__name__)
 
@@ -96,6 +113,8 @@ class Child:
     restarts: int = 0
     backoff_s: float = FIRST_BACKOFF_S
     due: float = 0.0
+    #: It loads DEBT's kernels (a node): started once they are compiled.
+    needs_codec: bool = False
 
 
 @dataclass
@@ -107,6 +126,8 @@ class RovSeen:
     position: tuple[float, float, float] | None = None
     images: int = 0
     image_bytes: int = 0
+    #: When its first whole image came (monotonic), None before.
+    first_image: float | None = None
 
 
 class Swarm:
@@ -120,7 +141,10 @@ class Swarm:
         log_dir: Path,
         *,
         emulated: bool = False,
+        command_started: float | None = None,
     ):
+        """``command_started``: when the user's command began (monotonic; default now),
+        what the report's ``first_status_s`` and ``first_image_s`` count from."""
         self.scenario = scenario
         self.endpoint = endpoint
         self.log_dir = log_dir
@@ -168,6 +192,7 @@ class Swarm:
                     f"node {node.name}",
                     [*umci, "node", *common, "--name", node.name, *state],
                     log_dir / f"node-{node.name}.log",
+                    needs_codec=True,
                 )
             )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
@@ -181,29 +206,130 @@ class Swarm:
         self._lock = threading.Lock()
         self._session: zenoh.Session | None = None
         self._keeper: subprocess.Popen[bytes] | None = None
+        #: The child warming DEBT's kernels up, while it runs, and what it says.
+        self._warming: subprocess.Popen[bytes] | None = None
+        self._warm_events: queue.Queue[dict[str, Any] | None] = queue.Queue()
+        self._warm_started = 0.0
         #: The process groups the children were started in (a new one if the keeper died).
         self._groups: list[int] = []
+        self.command_started = time.monotonic() if command_started is None else command_started
         self.started = time.monotonic()
+        #: How long the kernels' warm-up took, and whether it compiled (a cold cache).
+        self.warm_up_s: float | None = None
+        self.compiled = False
         #: When the swarm stopped listening to the keys: the end of the report's run.
         self.stopped: float | None = None
         self.cpu_s = 0.0
+        #: The peak of the children's total resident memory, sampled while supervising.
+        self.children_rss_mb = 0.0
+        self._rss_sampled = 0.0
 
     # --- processes ---------------------------------------------------------------------
 
-    def start(self) -> None:
-        """Start every child, the router first and alone: the others start once it listens.
+    def start(
+        self, say: Callable[[str], None] = lambda line: None, stop: threading.Event | None = None
+    ) -> bool:
+        """Start every child: the router first and alone, the others once it listens,
+        the nodes once DEBT's kernels are warm (:meth:`warm_up`, begun with the router:
+        the other children start on the cores the compile leaves). False when ``stop``
+        was set during the warm-up (no node was started).
 
         Raises :class:`UmciError` (one line) when the router cannot listen, with no
-        other child started and the router stopped.
+        other child started and the router stopped, or when the kernels do not compile.
         """
         self.log_dir.mkdir(parents=True, exist_ok=True)
         check_endpoint_free(self.endpoint)
         router, *others = self.children
+        self._begin_warm_up()
         self.started = time.monotonic()
         self._start_router(router)
         for child in others:
-            self._spawn(child)
+            if not child.needs_codec:
+                self._spawn(child)
+        if not self.warm_up(say, stop):
+            return False
+        for child in others:
+            if child.needs_codec:
+                self._spawn(child)
         self.listen()
+        return True
+
+    def _begin_warm_up(self) -> None:
+        """Start the child that compiles (or loads) DEBT's kernels; its log: compile.log."""
+        self.warm_up_s = None
+        with (self.log_dir / "compile.log").open("ab") as out:
+            self._warming = subprocess.Popen(
+                WARM_UP,
+                stdout=subprocess.PIPE,
+                stderr=out,
+                env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                preexec_fn=_in_group(self._group(), os.getpid()),
+            )
+        self._warm_started = time.monotonic()
+        self._warm_events = queue.Queue()
+        threading.Thread(
+            target=_read_events, args=(self._warming, self._warm_events), daemon=True
+        ).start()
+
+    def warm_up(
+        self, say: Callable[[str], None] = lambda line: None, stop: threading.Event | None = None
+    ) -> bool:
+        """Wait for DEBT's kernels to be compiled or loaded (in a child, begun now unless
+        :meth:`start` began it), telling ``say`` when they compile (with the kernels done
+        so far) or wait for another process's compile. False when ``stop`` was set
+        first (the child is killed); raises :class:`UmciError` when it fails."""
+        if self._warming is None:
+            self._begin_warm_up()
+        proc = self._warming
+        assert proc is not None
+        path = self.log_dir / "compile.log"
+        compiling: dict[str, Any] | None = None
+        shown = -1
+        while True:
+            if stop is not None and stop.is_set():
+                proc.kill()
+                proc.wait()
+                self._warming = None
+                return False
+            try:
+                event = self._warm_events.get(timeout=PROGRESS_INTERVAL_S)
+            except queue.Empty:
+                event = {}
+            if event is None:
+                break
+            phase = event.get("phase")
+            if phase == "waiting":
+                say(f"waiting for another process compiling the image coder (see {path})")
+            elif phase == "compiling":
+                compiling = {"indexes": event.get("indexes", []), "since": event.get("since", 0)}
+                shown = 0
+                say(
+                    f"compiling the image coder, first run only: ~{event.get('estimate_s')} s "
+                    f"({len(compiling['indexes'])} kernels)"
+                )
+            elif phase == "done":
+                self.compiled = bool(event.get("compiled"))
+            if compiling is not None and phase != "done":
+                done = _fresh(compiling["indexes"], compiling["since"])
+                if done != shown:
+                    shown = done
+                    elapsed = time.monotonic() - self._warm_started
+                    say(
+                        f"compiling the image coder: {done}/{len(compiling['indexes'])} "
+                        f"kernels, {elapsed:.0f} s"
+                    )
+        proc.wait()
+        self._warming = None
+        self.warm_up_s = time.monotonic() - self._warm_started
+        if proc.returncode != 0:
+            last = _read_from(path, 0).strip().splitlines()[-1:] or ["(nothing in its log)"]
+            raise UmciError(
+                f"the image coder did not compile (exit {proc.returncode}): "
+                f"{_shorten(last[0])}; see {path}"
+            )
+        if self.compiled:
+            say(f"image coder compiled in {self.warm_up_s:.0f} s; later runs load it")
+        return True
 
     def listen(self) -> None:
         """Subscribe to the ROVs' statuses and images and the plugins' states (what the
@@ -280,17 +406,22 @@ class Swarm:
         for group in self._groups:
             with contextlib.suppress(ProcessLookupError):  # every member is gone already
                 os.killpg(group, signal.SIGKILL)
-        for proc in [self._keeper, *(c.proc for c in self.children)]:
+        for proc in [self._keeper, self._warming, *(c.proc for c in self.children)]:
             if proc is not None:
                 proc.wait()
+        self._warming = None
         if self._keeper is not None and self._keeper.stdin is not None:
             self._keeper.stdin.close()
         self._keeper = None
         self._groups = []
 
     def supervise(self) -> list[str]:
-        """Restart the children that died; what happened, for the log."""
+        """Restart the children that died; what happened, for the log. Also samples
+        the children's memory (at most every :data:`RSS_SAMPLE_S`) for the report."""
         now = time.monotonic()
+        if now - self._rss_sampled >= RSS_SAMPLE_S:
+            self._rss_sampled = now
+            self.children_rss_mb = max(self.children_rss_mb, group_rss_mb(self._groups))
         notes = []
         for child in self.children:
             proc = child.proc
@@ -358,6 +489,8 @@ class Swarm:
             data = image.get("debt")
             with self._lock:
                 seen = self.rovs[parsed.addr]
+                if seen.first_image is None:
+                    seen.first_image = time.monotonic()
                 seen.images += 1
                 seen.image_bytes += len(data) if isinstance(data, bytes) else 0
 
@@ -437,6 +570,17 @@ class Swarm:
                     **seen.statuses.intervals(self.started, end),
                     "image_goodput_bps": round(seen.image_bytes * 8 / traffic, 2),
                     "images_delivered": seen.images,
+                    # Seconds from the user's command (compiling included) to the first.
+                    "first_status_s": (
+                        round(seen.statuses.first - self.command_started, 3)
+                        if seen.statuses.count
+                        else None
+                    ),
+                    "first_image_s": (
+                        None
+                        if seen.first_image is None
+                        else round(seen.first_image - self.command_started, 3)
+                    ),
                 }
             plugins = dict(self.plugins)
         return {
@@ -452,7 +596,47 @@ class Swarm:
             "restarts": {c.name: c.restarts for c in self.children if c.restarts},
             # CPU the children used, as a share of this computer's cores over the run.
             "cpu_fraction": round(self.cpu_s / (duration * (os.cpu_count() or 1)), 3),
+            # The peak of the children's total resident memory (MB), every process of
+            # their groups counted.
+            "children_rss_mb": round(self.children_rss_mb, 1),
+            # The kernels' warm-up before any node: seconds, and whether it compiled.
+            "codec_warm_up_s": None if self.warm_up_s is None else round(self.warm_up_s, 3),
+            "codec_compiled": self.compiled,
         }
+
+
+def _read_events(proc: subprocess.Popen[bytes], events: queue.Queue[dict[str, Any] | None]) -> None:
+    """Put each JSON line of the warm-up child's stdout on ``events``, then None."""
+    assert proc.stdout is not None
+    with proc.stdout:
+        for line in proc.stdout:
+            with contextlib.suppress(ValueError):
+                event = json.loads(line)
+                if isinstance(event, dict):
+                    events.put(event)
+    events.put(None)
+
+
+def _fresh(indexes: list[str], since: float) -> int:
+    """How many of numba's index files were written since ``since`` (wall clock): the
+    kernels compiled so far (numba writes a kernel's index once it is compiled)."""
+    done = 0
+    for index in indexes:
+        with contextlib.suppress(OSError):
+            done += os.stat(index).st_mtime >= since
+    return done
+
+
+def process_started() -> float:
+    """When this process started, on the monotonic clock: what a user counts from
+    (the interpreter's start and the imports included). Linux's /proc gives it in
+    clock ticks since boot; elsewhere, now."""
+    try:
+        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        age = time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return time.monotonic()
+    return time.monotonic() - max(0.0, age)
 
 
 def _is_number(value: object) -> bool:
@@ -540,6 +724,24 @@ def _read_from(path: Path, offset: int) -> str:
 
 def _shorten(line: str, limit: int = 300) -> str:
     return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def group_rss_mb(groups: list[int]) -> float:
+    """Resident memory of every process in the process ``groups`` (Linux /proc; 0
+    elsewhere): the children and whatever they started (the operator's image worker)."""
+    wanted = set(groups)
+    page = os.sysconf("SC_PAGE_SIZE")
+    total = 0
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            group = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[2])
+            if group in wanted:
+                total += int((entry / "statm").read_text().split()[1]) * page
+        except (OSError, IndexError, ValueError):
+            continue  # gone meanwhile, or not ours to read
+    return total / 2**20
 
 
 def cpu_seconds(pid: int) -> float:

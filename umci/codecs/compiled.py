@@ -80,27 +80,39 @@ def kernels() -> list[CPUDispatcher]:
     ]
 
 
-def cache() -> Cache:
+def cache() -> Cache | None:
     """numba's cache of the coder: the directory its locator chose (the first writable
-    one), and the index file each kernel reads first."""
-    caches = [kernel._cache for kernel in kernels()]
-    return Cache(
-        Path(caches[0]._cache_path), tuple(Path(c._cache_file._index_path) for c in caches)
-    )
+    one), and the index file each kernel reads first. None if numba's cache objects
+    (private API, read here because numba has no public one) are not as this knows
+    them: the lock then goes to the user's cache directory and a warm cache looks cold,
+    which costs a process only the exclusive lock's wait, never a wrong result."""
+    try:
+        caches = [kernel._cache for kernel in kernels()]
+        return Cache(
+            Path(caches[0]._cache_path), tuple(Path(c._cache_file._index_path) for c in caches)
+        )
+    except (AttributeError, IndexError, TypeError):
+        return None
 
 
 def is_warm() -> bool:
     """Whether every kernel has a cache entry numba would load: its index exists, was
     written by this numba, for the source file as it is now (a changed source or
     another numba version is a cold cache, which numba would compile again)."""
-    return all(kernel._cache._cache_file._load_index() for kernel in kernels())
+    try:
+        return all(kernel._cache._cache_file._load_index() for kernel in kernels())
+    except AttributeError:  # numba's private cache API changed: see cache()
+        return False
 
 
 def lock_path() -> Path:
     """The lock beside numba's cache; a user cache directory when that one cannot hold
     it (numba fell back to a directory the lock cannot be written to)."""
-    path = cache().lock
+    found = cache()
     try:
+        if found is None:
+            raise OSError("numba's cache directory is unknown")
+        path = found.lock
         path.touch()
     except OSError:
         base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "umci"
@@ -152,10 +164,11 @@ def once(work: Callable[[], None], report: Callable[[Phase], None] = lambda phas
                 if warm:
                     report(Phase.LOADING)
                 else:
+                    found = cache()
                     log.info(
                         "compiling DEBT's kernels into %s (a cold cache, first run only: "
                         "about %d s)",
-                        cache().directory,
+                        "numba's cache" if found is None else found.directory,
                         COLD_COMPILE_S,
                     )
                     report(Phase.COMPILING)
@@ -183,9 +196,10 @@ def main() -> int:
     def report(phase: compiled.Phase) -> None:
         event: dict[str, Any] = {"phase": phase.value}
         if phase is compiled.Phase.COMPILING:
+            found = compiled.cache()
             event |= {
                 "since": time.time(),
-                "indexes": [str(p) for p in compiled.cache().indexes],
+                "indexes": [] if found is None else [str(p) for p in found.indexes],
                 "estimate_s": compiled.COLD_COMPILE_S,
             }
         say(event)

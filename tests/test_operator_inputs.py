@@ -22,7 +22,7 @@ import zenoh
 
 from tests.conftest import free_port, zenoh_config
 from umci import keys
-from umci.agents.image_worker import Image, ImageRenderer
+from umci.agents.image_worker import WORKER_START_S, Image, ImageRenderer
 from umci.codecs import debt
 from umci.runtime import messages
 from umci.runtime.untrusted import Refusals
@@ -37,6 +37,9 @@ MERBOTS = ROOT / "deploy" / "merbots.yaml"
 #: The default profile's trunk on MERBOTS' S100 (docs/protocol.md).
 TRUNK = 82
 TIMEOUT_S = 10.0
+#: How long the first image may take to come out: the worker may still be loading
+#: DEBT's kernels (compiling them, if another test left the cache cold) when it comes.
+FIRST_IMAGE_S = WORKER_START_S + 30
 
 
 class Operator:
@@ -52,6 +55,7 @@ class Operator:
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )  # fmt: skip
         self.client = zenoh.open(zenoh_config("client", connect=self.endpoint))
+        self.output: str | None = None
         up = keys.rov_cmd("merbots", 1, keys.Command.VELOCITY)
         if not wait(lambda: bool(self.replies(up, b"", 1.0)), 60):  # it answers once up
             raise AssertionError(f"the operator node did not answer: {self.close()}")
@@ -61,11 +65,13 @@ class Operator:
         return collect(self.client.get(key, payload=payload, timeout=timeout))
 
     def close(self) -> str:
-        self.client.close()
-        self.proc.send_signal(signal.SIGTERM)
-        out, _ = self.proc.communicate(timeout=30)
-        self.router.close()
-        return out
+        """Stop the node (once; again just gives its output) and say what it printed."""
+        if self.output is None:
+            self.client.close()
+            self.proc.send_signal(signal.SIGTERM)
+            self.output, _ = self.proc.communicate(timeout=30)
+            self.router.close()
+        return self.output
 
 
 def collect(handler: Any) -> list[tuple[str, dict[str, Any]]]:
@@ -266,7 +272,8 @@ def test_statuses_keep_coming_while_a_big_image_decodes(tmp_path: Path) -> None:
             with lock:
                 return any(kind == "image" for kind, _ in seen)
 
-        assert wait(imaged, 60)
+        if not wait(imaged, FIRST_IMAGE_S):
+            raise AssertionError(f"no image; the operator node said:\n{node.close()[-3000:]}")
         with lock:
             kinds = [kind for kind, _ in seen]
             before = [x for kind, x in seen[: kinds.index("image")] if kind == "status"]
@@ -315,7 +322,8 @@ def test_a_forged_image_that_aborted_the_decoder_leaves_the_operator_running() -
                 kinds = [kind for kind, _ in seen]
                 return "image" in kinds and "status" in kinds[kinds.index("image") :]
 
-        assert wait(image_then_status, 60), seen[-5:]
+        if not wait(image_then_status, FIRST_IMAGE_S):
+            raise AssertionError(f"{seen[-5:]}; the node said:\n{node.close()[-3000:]}")
         with lock:
             images = [body for kind, body in seen if kind == "image"]
         assert images[0]["png"] is None

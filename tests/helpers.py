@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +23,17 @@ def run_umci(*args: str, stdin: str = "") -> subprocess.CompletedProcess[str]:
         timeout=60,
         check=False,
     )
+
+
+def wait_for(check: Callable[[], object], timeout: float = 20.0, every: float = 0.05) -> bool:
+    """Whether ``check()`` came true within ``timeout`` seconds, asked every ``every``
+    seconds and once more at the end (a hang guard for real processes, not a timing)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if check():
+            return True
+        time.sleep(every)
+    return bool(check())
 
 
 #: The reference's Move order (X=10, Y=-20, Z=0, R=5, ARM, STABILIZE, OID=1) as JSON.

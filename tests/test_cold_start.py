@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import free_port
-from tests.helpers import ROOT
+from tests.helpers import ROOT, wait_for
 from umci import config
 from umci.codecs import compiled, debt
 from umci.runtime.swarm import Swarm
@@ -32,15 +32,6 @@ MERBOTS = ROOT / "deploy" / "merbots.yaml"
 WAITING = "waiting for another process"
 #: Generous bounds on waits for real processes (a hang guard, not a speed figure).
 PATIENCE_S = 60.0
-
-
-def wait_for(condition: Callable[[], bool], timeout: float = PATIENCE_S) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.05)
-    return condition()
 
 
 @pytest.fixture(scope="module")
@@ -174,10 +165,12 @@ def test_the_swarm_starts_no_node_before_the_coder_is_warm(
     starting.start()
     try:
         try:
-            assert wait_for(lambda: any(WAITING in line for line in said) or bool(raised)), said
+            assert wait_for(
+                lambda: any(WAITING in line for line in said) or bool(raised), PATIENCE_S
+            ), said
             assert not raised, raised
             others = [child for child in swarm.children if child not in nodes]
-            assert wait_for(lambda: all(child.proc is not None for child in others))
+            assert wait_for(lambda: all(child.proc is not None for child in others), PATIENCE_S)
             assert len(nodes) == 2
             assert all(child.proc is None for child in nodes)
         finally:

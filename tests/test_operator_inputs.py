@@ -21,6 +21,7 @@ import pytest
 import zenoh
 
 from tests.conftest import free_port, zenoh_config
+from tests.helpers import wait_for
 from umci import keys
 from umci.agents.image_worker import WORKER_START_S, Image, ImageRenderer
 from umci.codecs import debt
@@ -57,7 +58,8 @@ class Operator:
         self.client = zenoh.open(zenoh_config("client", connect=self.endpoint))
         self.output: str | None = None
         up = keys.rov_cmd("merbots", 1, keys.Command.VELOCITY)
-        if not wait(lambda: bool(self.replies(up, b"", 1.0)), 60):  # it answers once up
+        # It answers once it is up.
+        if not wait_for(lambda: bool(self.replies(up, b"", 1.0)), 60, every=0.02):
             raise AssertionError(f"the operator node did not answer: {self.close()}")
 
     def replies(self, key: str, payload: bytes, timeout: float = TIMEOUT_S) -> list[Any]:
@@ -135,7 +137,7 @@ def test_the_negative_roi_is_refused_and_nothing_of_it_reaches_the_link(
                 kinds = [isinstance(o, ImageSettings) for o in sent]
             return len(kinds) - kinds.index(True) - 1 if True in kinds else 0
 
-        assert wait(lambda: later() >= 3, 30)  # the cycle sends it and goes on
+        assert wait_for(lambda: later() >= 3, 30, every=0.02)  # the cycle sends it and goes on
         assert {o.size_bytes for o in settings()} == {777}
     finally:
         tx.undeclare()
@@ -206,15 +208,6 @@ def test_a_burst_of_queries_gets_one_reply_each(operator: Operator) -> None:
 # --- images off the loop ----------------------------------------------------------------
 
 
-def wait(check: Callable[[], bool], timeout: float) -> bool:
-    done = threading.Event()
-    for _ in range(int(timeout / 0.02)):
-        if check():
-            return True
-        done.wait(0.02)
-    return check()
-
-
 def slow_prefix(side: int, size: int) -> bytes:
     """The first trunk of a colour image ``side`` pixels square: random coefficients,
     which DEBT must decode over the whole image (most of a second at 2048²)."""
@@ -259,7 +252,7 @@ def test_statuses_keep_coming_while_a_big_image_decodes(tmp_path: Path) -> None:
     ]
     rx = keys.gpli_rx("merbots", "operator", "rf0")
     try:
-        assert wait(lambda: (node.client.put(rx, rov_frame(0)), bool(seen))[1], 30)
+        assert wait_for(lambda: (node.client.put(rx, rov_frame(0)), bool(seen))[1], 30, every=0.02)
         with lock:
             seen.clear()
         node.client.put(rx, rov_frame(0, slow_prefix(2048, TRUNK)))
@@ -272,7 +265,7 @@ def test_statuses_keep_coming_while_a_big_image_decodes(tmp_path: Path) -> None:
             with lock:
                 return any(kind == "image" for kind, _ in seen)
 
-        if not wait(imaged, FIRST_IMAGE_S):
+        if not wait_for(imaged, FIRST_IMAGE_S, every=0.02):
             raise AssertionError(f"no image; the operator node said:\n{node.close()[-3000:]}")
         with lock:
             kinds = [kind for kind, _ in seen]
@@ -313,7 +306,7 @@ def test_a_forged_image_that_aborted_the_decoder_leaves_the_operator_running() -
     ]
     rx = keys.gpli_rx("merbots", "operator", "rf0")
     try:
-        assert wait(lambda: (node.client.put(rx, rov_frame(0)), bool(seen))[1], 30)
+        assert wait_for(lambda: (node.client.put(rx, rov_frame(0)), bool(seen))[1], 30, every=0.02)
         node.client.put(rx, rov_frame(0, trunk))
 
         def image_then_status() -> bool:
@@ -322,7 +315,7 @@ def test_a_forged_image_that_aborted_the_decoder_leaves_the_operator_running() -
                 kinds = [kind for kind, _ in seen]
                 return "image" in kinds and "status" in kinds[kinds.index("image") :]
 
-        if not wait(image_then_status, FIRST_IMAGE_S):
+        if not wait_for(image_then_status, FIRST_IMAGE_S, every=0.02):
             raise AssertionError(f"{seen[-5:]}; the node said:\n{node.close()[-3000:]}")
         with lock:
             images = [body for kind, body in seen if kind == "image"]
@@ -370,9 +363,9 @@ def test_the_renderer_draws_a_png_and_refuses_what_the_cameras_cannot_send() -> 
 
 def _draws_and_refuses(r: ImageRenderer, published: Published) -> None:
     r.submit(Image(1, 0, debt.encode(texture(320, 240), 600), True))
-    assert wait(lambda: published.count() == 1, 120)
+    assert wait_for(lambda: published.count() == 1, 120, every=0.02)
     r.submit(Image(1, 1, slow_prefix(2048, TRUNK), False))  # beyond 320x240
-    assert wait(lambda: published.count() == 2, 60)
+    assert wait_for(lambda: published.count() == 2, 60, every=0.02)
     (_, png), (_, none) = published.items
     assert png is not None
     assert cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED).shape == (240, 320)
@@ -385,12 +378,12 @@ def test_an_image_over_its_budget_is_published_without_png_and_the_next_renders(
     r = ImageRenderer(published, (2048, 2048), Refusals(logging.getLogger("t")), budget_s=0.05)
     try:
         r.submit(Image(1, 0, slow_prefix(2048, TRUNK), False))
-        assert wait(lambda: published.count() == 1, 120)
+        assert wait_for(lambda: published.count() == 1, 120, every=0.02)
         assert published.items[0][1] is None
         assert r.refused["image_worker"] == 1  # killed, and started again for the next
         r.budget_s = 30
         r.submit(Image(1, 0, debt.encode(texture(64, 48), 300), True))
-        assert wait(lambda: published.count() == 2, 120)
+        assert wait_for(lambda: published.count() == 2, 120, every=0.02)
         assert published.items[1][1] is not None
     finally:
         r.close()
@@ -402,14 +395,14 @@ def test_while_the_worker_is_busy_the_newest_prefix_wins_and_whole_images_all_co
     try:
         whole = debt.encode(texture(320, 240), 1500)
         r.submit(Image(1, 0, whole, True))
-        assert wait(lambda: published.count() == 1, 120)  # the worker is up
+        assert wait_for(lambda: published.count() == 1, 120, every=0.02)  # the worker is up
         r.submit(Image(4, 0, slow_prefix(2048, TRUNK), False))
-        assert wait(lambda: not r._prefix, 10)  # taken: the worker is busy with it
+        assert wait_for(lambda: not r._prefix, 10, every=0.02)  # taken: the worker is busy with it
         prefixes = [whole[:n] for n in (100, 200, 300)]
         for k, prefix in enumerate(prefixes):
             r.submit(Image(2, 1, prefix, False))
             r.submit(Image(3, k, whole, True))
-        assert wait(lambda: published.count() == 6, 120)
+        assert wait_for(lambda: published.count() == 6, 120, every=0.02)
         order = [(i.addr, i.sequence, i.data, png is not None) for i, png in published.items]
         # The two superseded whole images went out at once, without a PNG; then the
         # slow prefix; then the last whole image before the last prefix.

@@ -19,6 +19,7 @@ import pytest
 import zenoh
 
 from tests.conftest import free_port
+from tests.helpers import wait_for
 from umci import config, keys
 from umci.runtime import messages
 from umci.runtime.swarm import FIRST_BACKOFF_S, HEALTHY_S, Child, Swarm
@@ -80,15 +81,6 @@ def start_water(procs: Processes) -> None:
             node, "link", "sim", "--config", str(MERBOTS), "--node", node, "--link", "rf0",
             "--connect", procs.endpoint,
         )  # fmt: skip
-
-
-def wait_for(check: Callable[[], bool], timeout: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if check():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 class Listener:

@@ -17,13 +17,13 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from tests.conftest import free_port
-from tests.helpers import ROOT
+from tests.helpers import ROOT, wait_for
 from umci import config
 from umci.errors import UmciError
 from umci.runtime import swarm as swarm_module
@@ -62,15 +62,6 @@ def cmdline(pid: int) -> str:
         return (Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")).decode()
     except OSError:
         return ""
-
-
-def wait_for(condition: Callable[[], bool], timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.1)
-    return condition()
 
 
 @pytest.fixture

@@ -27,7 +27,8 @@ import pytest
 import zenoh
 
 from tests.conftest import free_port
-from tests.test_runtime import MERBOTS, ROOT, TWINBOT, UMCI, Listener, wait_for
+from tests.helpers import wait_for
+from tests.test_runtime import MERBOTS, ROOT, TWINBOT, UMCI, Listener
 from umci import keys
 from umci.runtime import messages
 from umci.runtime.clock import RealTimeClock

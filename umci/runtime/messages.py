@@ -47,6 +47,12 @@ def encode_pose(position: Position, yaw_deg: float = 0.0) -> bytes:
     )
 
 
+def is_finite_number(value: object) -> bool:
+    """An int or float (msgpack's: at most 64 bits) that is finite; not a boolean, nor a
+    string that ``float`` would parse."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def decode_pose(data: bytes) -> Position:
     """The position in a ``<node>/nav/pose`` payload; DecodeError if it is not one.
 
@@ -58,10 +64,7 @@ def decode_pose(data: bytes) -> Position:
     coordinates = []
     for name in ("north_m", "east_m", "down_m"):
         number = value.get(name)
-        if isinstance(number, bool) or not isinstance(number, (int, float)):
-            raise DecodeError(f"{name} must be a number, not {number!r:.40}", field="pose")
-        coordinate = float(number)  # msgpack ints have 64 bits: always a float
-        if not math.isfinite(coordinate):
-            raise DecodeError(f"{name} must be finite, not {number!r}", field="pose")
-        coordinates.append(coordinate)
+        if not is_finite_number(number):
+            raise DecodeError(f"{name} must be a finite number, not {number!r:.40}", field="pose")
+        coordinates.append(float(number))  # type: ignore[arg-type]
     return Position(*coordinates)

@@ -42,7 +42,6 @@ import ctypes
 import errno
 import json
 import logging
-import math
 import os
 import queue
 import re
@@ -477,7 +476,7 @@ class Swarm:
         with self._lock:
             seen = self.rovs[parsed.addr]
             seen.statuses.add(time.monotonic())
-            if all(_is_number(v) for v in position):
+            if all(messages.is_finite_number(v) for v in position):
                 seen.position = position  # type: ignore[assignment]
 
     def _on_image(self, sample: zenoh.Sample) -> None:
@@ -637,10 +636,6 @@ def process_started() -> float:
     except (OSError, ValueError, IndexError, AttributeError):
         return time.monotonic()
     return time.monotonic() - max(0.0, age)
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _device(scenario: Scenario, link: str) -> str:

@@ -276,9 +276,16 @@ def test_the_swarm_drops_garbage_on_the_keys_it_reads(zenoh_router: str, tmp_pat
             client.put(key, payload)
         client.put(status, messages.pack({"x_m": 1.5, "y_m": -2.0, "z_m": 3.0}))
         client.put(state, messages.pack({"state": "up"}))
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and not (swarm.rows()[0]["position"] and swarm.plugins):
-            time.sleep(0.05)
+        # Each key has its own subscriber, so wait for every outcome, not just the last put's.
+        wait_for(
+            lambda: (
+                swarm.rows()[0]["position"]
+                and swarm.rows()[0]["images"]
+                and swarm.plugins
+                and sum(swarm.refused.counts().values()) == 6
+            ),
+            timeout=10,
+        )
     finally:
         client.close()
         assert swarm._session is not None

@@ -111,13 +111,13 @@ def new_contexts(prior: np.ndarray | None = None, weight: int = 0) -> np.ndarray
     return ctx
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _prob0(ctx: np.ndarray, c: int) -> int:
     p = (ctx[c, 0] << PROB_BITS) // (ctx[c, 0] + ctx[c, 1])
     return min(max(p, PROB_MARGIN), PROB_ONE - PROB_MARGIN)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _adapt(ctx: np.ndarray, c: int, bit: int) -> None:
     ctx[c, 2 + bit] += 1
     ctx[c, bit] += 2
@@ -126,7 +126,7 @@ def _adapt(ctx: np.ndarray, c: int, bit: int) -> None:
         ctx[c, 1] = (ctx[c, 1] + 1) >> 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shift_low(st: np.ndarray, buf: np.ndarray) -> None:
     low = st[S_LOW]
     if low < 0xFF000000 or low >= TOP:
@@ -147,7 +147,7 @@ def _shift_low(st: np.ndarray, buf: np.ndarray) -> None:
     st[S_LOW] = (low & 0x00FFFFFF) << 8
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _encode(st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, c: int, bit: int) -> int:
     """Code ``bit`` in context ``c``; -1 once the budget is used up (stop coding)."""
     if st[S_POS] >= st[S_LIMIT]:
@@ -165,7 +165,7 @@ def _encode(st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, c: int, bit: int) 
     return bit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fetch(st: np.ndarray, buf: np.ndarray) -> bool:
     """Shift the next byte into the decoder's window; False when there is none."""
     if st[S_POS] >= st[S_LIMIT]:
@@ -176,7 +176,7 @@ def _fetch(st: np.ndarray, buf: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def start_decoder(st: np.ndarray, buf: np.ndarray) -> None:
     """Fill the decoder's 4-byte window."""
     for _ in range(4):
@@ -184,7 +184,7 @@ def start_decoder(st: np.ndarray, buf: np.ndarray) -> None:
             return
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _decode(st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, c: int) -> int:
     """The next bit in context ``c``; -1 when the window would need a missing byte."""
     if st[S_EXHAUSTED]:
@@ -205,14 +205,14 @@ def _decode(st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, c: int) -> int:
     return bit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def flush(st: np.ndarray, buf: np.ndarray) -> None:
     """Write out what the encoder still holds (when every plane was coded in budget)."""
     for _ in range(5):
         _shift_low(st, buf)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _code(
     decoding: bool, st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, c: int, bit: int
 ) -> int:
@@ -221,7 +221,7 @@ def _code(
     return _encode(st, buf, ctx, c, bit)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _sig_context(h: int, v: int, d: int, orient: int) -> int:
     """EBCOT's nine significance contexts from neighbour counts."""
     if orient == ORIENT_HL:
@@ -246,7 +246,7 @@ def _sig_context(h: int, v: int, d: int, orient: int) -> int:
     return 2 if d >= 2 else d
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def tree_shapes(bands: np.ndarray, tree: np.ndarray) -> int:
     """Fill ``tree[b, k] = (offset, rows, cols)`` of every quadtree level; return the node count.
 
@@ -267,7 +267,7 @@ def tree_shapes(bands: np.ndarray, tree: np.ndarray) -> int:
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def layout_ok(bands: np.ndarray, tree: np.ndarray, count: int, nodes: int, top_plane: int) -> bool:
     """Whether the subband and quadtree tables keep every index of the kernels in range.
 
@@ -309,7 +309,7 @@ def layout_ok(bands: np.ndarray, tree: np.ndarray, count: int, nodes: int, top_p
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def node_maxima(bands: np.ndarray, tree: np.ndarray, mag: np.ndarray, nodemax: np.ndarray) -> bool:
     """The largest magnitude under every quadtree node (the encoder's set tests).
 
@@ -338,14 +338,14 @@ def node_maxima(bands: np.ndarray, tree: np.ndarray, mag: np.ndarray, nodemax: n
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _pixel_sig(sig: np.ndarray, bands: np.ndarray, b: int, i: int, j: int) -> int:
     if b < 0 or i >= bands[b, B_H] or j >= bands[b, B_W]:
         return 0
     return sig[bands[b, B_OFF] + i * bands[b, B_W] + j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _node_sig(
     sig: np.ndarray, nodesig: np.ndarray, bands: np.ndarray, tree: np.ndarray,
     b: int, k: int, i: int, j: int,
@@ -359,7 +359,7 @@ def _node_sig(
     return nodesig[tree[b, k, 0] + i * tree[b, k, 2] + j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _neighbours(sig: np.ndarray, idx: int, i: int, j: int, h: int, w: int) -> tuple[int, int, int]:
     """Significant neighbours of a coefficient: horizontal, vertical, diagonal."""
     hc, vc, dc = 0, 0, 0
@@ -382,7 +382,7 @@ def _neighbours(sig: np.ndarray, idx: int, i: int, j: int, h: int, w: int) -> tu
     return hc, vc, dc
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _code_coefficient(
     decoding: bool, st: np.ndarray, buf: np.ndarray, ctx: np.ndarray,
     bands: np.ndarray, tree: np.ndarray, b: int, i: int, j: int, n: int,
@@ -410,7 +410,7 @@ def _code_coefficient(
     return 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run(
     decoding: bool,
     bands: np.ndarray,
@@ -557,7 +557,7 @@ def run(
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _code_sign(
     decoding: bool, st: np.ndarray, buf: np.ndarray, ctx: np.ndarray, sig: np.ndarray,
     sign: np.ndarray, idx: int, i: int, j: int, h: int, w: int, cc: int,
@@ -587,7 +587,7 @@ def _code_sign(
     return bit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def reconstruct(
     sig: np.ndarray, sign: np.ndarray, sig_plane: np.ndarray, low_plane: np.ndarray,
     known: np.ndarray,

@@ -15,7 +15,7 @@ numba's choice (the package's ``__pycache__``, ``NUMBA_CACHE_DIR`` when set, or 
 user-wide directory when neither is writable), read from the kernels themselves.
 
 ``python -m umci.codecs.compiled`` warms the coder up and prints what it does as
-JSON lines (``umci swarm`` runs it before any node, and shows the progress).
+JSON lines (``umci swarm`` starts it first, and shows the progress).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import fcntl
 import json
 import logging
 import os
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -121,6 +122,18 @@ def lock_path() -> Path:
     return path
 
 
+def being_compiled() -> bool:
+    """Whether another process holds the compile lock exclusively: it compiles now, and
+    the cache will be warm once it is done (``umci swarm``'s warm-up child)."""
+    with lock_path().open("ab") as file:
+        try:
+            fcntl.flock(file, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(file, fcntl.LOCK_UN)
+    return False
+
+
 @contextlib.contextmanager
 def _locked(file: IO[bytes], mode: int, on_wait: Callable[[], None]) -> Iterator[None]:
     """Hold ``flock(mode)`` on ``file``; ``on_wait`` first if another process has it."""
@@ -135,13 +148,19 @@ def _locked(file: IO[bytes], mode: int, on_wait: Callable[[], None]) -> Iterator
         fcntl.flock(file, fcntl.LOCK_UN)
 
 
-def once(work: Callable[[], None], report: Callable[[Phase], None] = lambda phase: None) -> bool:
+def once(
+    work: Callable[[], None],
+    report: Callable[[Phase], None] = lambda phase: None,
+    *,
+    cold: Callable[[], None] | None = None,
+) -> bool:
     """Run ``work`` (the first calls of the kernels) so that it compiles only when no
     other process does; True when this process compiled.
 
     A warm cache is loaded under a shared lock; a cold one is compiled under an
     exclusive lock, and checked again once the lock is held: a process that waited
-    for another's compile finds the cache warm and loads it.
+    for another's compile finds the cache warm and loads it. ``cold``, when given, runs
+    first on a cold cache, under the lock (:func:`compile_in_parallel`).
     """
     path = lock_path()
     started = time.monotonic()
@@ -172,6 +191,8 @@ def once(work: Callable[[], None], report: Callable[[Phase], None] = lambda phas
                         COLD_COMPILE_S,
                     )
                     report(Phase.COMPILING)
+                    if cold is not None:
+                        cold()
                 work()
     log.info(
         "DEBT's kernels %s in %.1f s", "loaded" if warm else "compiled", time.monotonic() - started
@@ -179,14 +200,44 @@ def once(work: Callable[[], None], report: Callable[[Phase], None] = lambda phas
     return not warm
 
 
-def main() -> int:
+#: The halves of the coder :func:`compile_in_parallel` compiles, one per process.
+PARTS = ("encoder", "decoder")
+
+
+def compile_in_parallel() -> None:
+    """Compile the encoder's kernels and the decoder's in two processes at once (by
+    ``python -m umci.codecs.compiled --part``), for the holder of the exclusive lock.
+
+    They share a few kernels, and numba writes an index whole but as read before the
+    compile, so one half may drop the other's entry for a shared kernel: the caller
+    then runs every kernel itself, in a process that has not compiled any, which
+    loads what the halves cached and compiles (and caches) anything missing."""
+    command = [sys.executable, "-m", "umci.codecs.compiled", "--part"]
+    helpers = [subprocess.Popen([*command, part]) for part in PARTS]
+    failed = [part for part, helper in zip(PARTS, helpers, strict=True) if helper.wait() != 0]
+    if failed:  # the caller's own run compiles what is missing, and raises what fails
+        log.warning("the %s half of the parallel compile failed", " and ".join(failed))
+
+
+def main(argv: list[str] | None = None) -> int:
     """Warm the coder up and say so on stdout, one JSON object a line: ``phase`` events
     (``compiling`` carries the index files, for a progress count, and the time it began
-    on the wall clock), then ``done`` with the seconds it took."""
+    on the wall clock), then ``done`` with the seconds it took. A cold cache is compiled
+    in two processes at once when there are two cores. With ``--part encoder`` or
+    ``--part decoder``: run that half's kernels and nothing else, without the lock (the
+    helpers of :func:`compile_in_parallel`)."""
     # Run as ``python -m``, this file is ``__main__``: the module debt calls is the
     # package's, with its own Phase, so this uses that one throughout.
     from umci.codecs import compiled, debt
 
+    args = sys.argv[1:] if argv is None else argv
+    if args[:1] == ["--part"] and args[1:] in (["encoder"], ["decoder"]):
+        (debt.exercise_encoder if args[1] == "encoder" else debt.exercise_decoder)()
+        return 0
+    if args:
+        print(f"usage: python -m umci.codecs.compiled [--part {{{','.join(PARTS)}}}]",
+              file=sys.stderr)  # fmt: skip
+        return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     started = time.monotonic()
 
@@ -204,7 +255,7 @@ def main() -> int:
             }
         say(event)
 
-    done = debt.warm_up(report)
+    done = debt.warm_up(report, parallel=len(os.sched_getaffinity(0)) > 1)
     say({"phase": "done", "compiled": done, "seconds": round(time.monotonic() - started, 3)})
     return 0
 

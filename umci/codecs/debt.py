@@ -504,7 +504,9 @@ def _to_image(planes: list[np.ndarray], info: StreamInfo) -> np.ndarray:
     return cv2.cvtColor(np.dstack([pixels[0], cr, cb]), cv2.COLOR_YCrCb2BGR)
 
 
-def warm_up(report: Callable[[compiled.Phase], None] = lambda phase: None) -> bool:
+def warm_up(
+    report: Callable[[compiled.Phase], None] = lambda phase: None, *, parallel: bool = False
+) -> bool:
     """Load (or compile) the coder's kernels now; True when this process compiled them.
 
     The first encode or decode of a process takes about half a second while numba
@@ -512,13 +514,44 @@ def warm_up(report: Callable[[compiled.Phase], None] = lambda phase: None) -> bo
     calls this before its first cycle rather than be that late with a reply. Never
     two processes compile at once (:func:`umci.codecs.compiled.once`): one compiles,
     the others wait and load. ``report`` hears whether it waits, compiles or loads.
+    ``parallel``: a cold cache is compiled by two helper processes at once, the
+    encoder's kernels in one and the decoder's in the other (10 s rather than 15 on
+    two cores; :func:`umci.codecs.compiled.compile_in_parallel`).
     """
-    return compiled.once(_exercise, report)
+    cold = compiled.compile_in_parallel if parallel else None
+    return compiled.once(_exercise, report, cold=cold)
+
+
+def warm_up_image() -> np.ndarray:
+    """The 32x32 image the warm-up codes: a ramp every plane of which has something."""
+    return np.add.outer(np.arange(32), 3 * np.arange(32)).astype(np.uint8)
+
+
+#: ``encode(warm_up_image(), 4096)``: every plane coded (what the encoder's flush
+#: ends), 149 bytes whose first 64 are the 64-byte budget's stream. The decoder's half
+#: of a parallel compile decodes it without the encoder (tests check it is still that).
+WARM_UP_STREAM = bytes.fromhex(
+    "4301f01f3000febd60e7ef27bce54f14c655125c60dd1456b85b2cb30995848b53e028ffa687e5e4d6"
+    "ef99bed3fa5e29d6e60a47a25995adca6af87b928ba6efe900984561663b0b47f06803174f325bff65"
+    "aed682716c6c80366a64182a44e4380826ec622333cfa6d2ec153b945c166b70ba007a0cc03e29a5fc"
+    "80a8bbbc3129dec2fcb825d11d57d353b2555ee94db3ac4bb600"
+)
+
+
+def exercise_encoder() -> None:
+    """Call every encoder kernel once: a budget that runs out (the usual case) and one
+    that codes every plane (the encoder's flush)."""
+    encode(warm_up_image(), 64)
+    encode(warm_up_image(), 4096)
+
+
+def exercise_decoder() -> None:
+    """Call every decoder kernel once, on a stream that stops early and a whole one."""
+    decode(WARM_UP_STREAM[:64])
+    decode(WARM_UP_STREAM)
 
 
 def _exercise() -> None:
-    """Call every kernel once: a budget that runs out (the usual case) and one that
-    codes every plane (the encoder's flush), both decoded."""
-    texture = np.add.outer(np.arange(32), 3 * np.arange(32)).astype(np.uint8)
-    decode(encode(texture, 64))
-    decode(encode(texture, 4096))
+    """Call every kernel once, the encoder's and the decoder's."""
+    exercise_encoder()
+    exercise_decoder()

@@ -26,7 +26,7 @@ DELTA = 0.443506852043971
 K = 1.230174104914001
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _mirror(p: int, n: int) -> int:
     """Whole-sample symmetric extension: x[-p] = x[p], x[n-1+p] = x[n-1-p]."""
     if n == 1:
@@ -38,7 +38,7 @@ def _mirror(p: int, n: int) -> int:
     return p if p < n else period - p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lift_forward(x: np.ndarray, n: int, out: np.ndarray) -> None:
     """One level on ``x[:n]``: low-pass into ``out[:ceil(n/2)]``, high-pass after it."""
     if n == 1:
@@ -60,7 +60,7 @@ def _lift_forward(x: np.ndarray, n: int, out: np.ndarray) -> None:
         out[half + i // 2] = y[i] * K / np.sqrt(2.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lift_inverse(x: np.ndarray, n: int, out: np.ndarray) -> None:
     """Undo :func:`_lift_forward`: ``x[:n]`` in low|high layout, samples into ``out[:n]``."""
     if n == 1:
@@ -83,7 +83,7 @@ def _lift_inverse(x: np.ndarray, n: int, out: np.ndarray) -> None:
     out[:n] = y
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def forward(image: np.ndarray, levels: int) -> np.ndarray:
     """The 2-D transform of a float image, Mallat layout, same shape."""
     a = image.astype(np.float64).copy()
@@ -102,7 +102,7 @@ def forward(image: np.ndarray, levels: int) -> np.ndarray:
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def inverse(coeffs: np.ndarray, levels: int) -> np.ndarray:
     """Undo :func:`forward`."""
     a = coeffs.copy()

@@ -1,6 +1,6 @@
 """A newcomer's first ``umci swarm``: a fresh virtual environment, numba's cache empty.
 
-    python bench/cold_start.py [--duration 120] [--scenario FILE] [--keep]
+    python bench/cold_start.py [--duration 120] [--scenario FILE] [--pack] [--keep]
 
 Builds a virtual environment in a temporary directory, installs this checkout into it
 (``pip install --no-cache-dir``: nothing from pip's cache, so nothing compiled by an
@@ -68,12 +68,14 @@ def environment() -> dict[str, str]:
     return env
 
 
-def run_swarm(venv: Path, duration: float, scenario: Path | None) -> tuple[dict[str, Any], float]:
-    """``umci swarm`` from the venv; its report and its wall time. Its stderr is echoed
-    with the seconds since the command."""
+def run_swarm(
+    venv: Path, duration: float, scenario: Path | None, extra: list[str]
+) -> tuple[dict[str, Any], float]:
+    """``umci swarm`` (with ``extra`` arguments) from the venv; its report and its wall
+    time. Its stderr is echoed with the seconds since the command."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     args = [str(venv / "bin" / "umci"), "swarm", "--duration", f"{duration:g}", "--json"]
-    args += ["--listen", endpoint, "--logs", str(venv.parent / "logs")]
+    args += ["--listen", endpoint, "--logs", str(venv.parent / "logs"), *extra]
     if scenario is not None:
         args.insert(2, str(scenario.resolve()))
     started = time.monotonic()
@@ -124,7 +126,11 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=120.0)
     parser.add_argument("--scenario", type=Path, help="scenario file (default: the embedded)")
     parser.add_argument("--keep", action="store_true", help="keep the venv and the logs")
+    parser.add_argument(
+        "--pack", action="store_true", help="umci swarm --pack: the nodes in one process per core"
+    )
     args = parser.parse_args()
+    extra = ["--pack"] if args.pack else []
     work = Path(tempfile.mkdtemp(prefix="umci-cold-"))
     venv = work / "venv"
     print(f"building a fresh venv in {venv} (pip install --no-cache-dir {ROOT}) ...", flush=True)
@@ -133,12 +139,12 @@ def main() -> None:
     print(f"numba cache of the coder before the run: {len(cached)} index files", flush=True)
     if cached:
         raise SystemExit("the fresh venv already has a numba cache: not a cold start")
-    print(f"umci swarm --duration {args.duration:g} --json:", flush=True)
-    report, wall = run_swarm(venv, args.duration, args.scenario)
+    print(f"umci swarm --duration {args.duration:g} --json {' '.join(extra)}:", flush=True)
+    report, wall = run_swarm(venv, args.duration, args.scenario, extra)
     print(f"\n{report['scenario']}: {wall:.1f} s in all (the command's wall time)")
     print(
         f"kernels: compiled={report['codec_compiled']} in {report['codec_warm_up_s']} s "
-        f"(before any node); warm load afterwards: {warm_load(venv):.2f} s"
+        f"(the nodes ran meanwhile, without images); warm load afterwards: {warm_load(venv):.2f} s"
     )
     print(f"{'ROV':<10} {'hops':>4} {'first status s':>15} {'first image s':>14} {'images':>7}")
     statuses_ok = images_ok = True

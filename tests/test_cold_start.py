@@ -142,46 +142,37 @@ def test_a_process_that_finds_the_coder_being_compiled_waits_then_loads_it(
     assert after[-1] == "loaded"
 
 
-def test_the_swarm_starts_no_node_before_the_coder_is_warm(
+def test_the_nodes_start_once_the_compile_holds_the_lock_and_never_compile(
     tmp_path: Path, compile_lock: Callable[[], None]
 ) -> None:
-    """``Swarm.start`` waits for its warm-up child, which waits for the compile lock
-    (held here as by a process compiling): meanwhile the router, the channel service,
-    the link plugins and the vehicle start, and no node does. Once the lock goes, the
-    child loads the warm cache and the nodes start."""
+    """``Swarm.start`` begins its warm-up child first and starts the nodes only once
+    that child has the compile lock or waits for whoever has it (held here, as by a
+    process compiling). The nodes then run without the coder: the ROV's statuses come,
+    no image, and its node waits for the lock rather than compile. Once the lock goes,
+    the child and the node load the warm cache and the images come."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     swarm = Swarm(config.load_scenario(MERBOTS), MERBOTS, endpoint, tmp_path)
     nodes = [child for child in swarm.children if child.name.startswith("node ")]
-    said: list[str] = []
-    raised: list[BaseException] = []
-
-    def start() -> None:
-        try:
-            swarm.start(said.append)
-        except BaseException as exc:
-            raised.append(exc)
-
-    starting = threading.Thread(target=start, daemon=True)
-    starting.start()
+    said: list[tuple[float, str]] = []
     try:
+        assert swarm.start(lambda line: said.append((time.monotonic(), line)))
+        (waiting_at,) = [t for t, line in said if WAITING in line]
+        assert len(nodes) == 2
+        assert all(child.proc is not None and child.started >= waiting_at for child in nodes)
+        rov_log = tmp_path / "node-bluerov.log"
         try:
-            assert wait_for(
-                lambda: any(WAITING in line for line in said) or bool(raised), PATIENCE_S
-            ), said
-            assert not raised, raised
-            others = [child for child in swarm.children if child not in nodes]
-            assert wait_for(lambda: all(child.proc is not None for child in others), PATIENCE_S)
-            assert len(nodes) == 2
-            assert all(child.proc is None for child in nodes)
+            assert wait_for(lambda: swarm.rows()[0]["statuses"] >= 2, PATIENCE_S), swarm.rows()
+            assert wait_for(lambda: WAITING in rov_log.read_text(), PATIENCE_S)
+            assert swarm.rows()[0]["images"] == 0
+            assert swarm.warm_up_s is None  # still waiting
         finally:
-            released = time.monotonic()
             compile_lock()
-            starting.join(timeout=PATIENCE_S)
-        assert not starting.is_alive()
-        assert not raised, raised
-        assert all(child.proc is not None and child.started > released for child in nodes)
-        assert swarm.warm_up_s is not None
+        assert wait_for(lambda: swarm.rows()[0]["images"] >= 1, 2 * PATIENCE_S), swarm.rows()
+        assert wait_for(lambda: swarm.warm_up_s is not None, PATIENCE_S)
         assert not swarm.compiled  # it loaded the warm cache
+        log = rov_log.read_text()
+        assert log.index(WAITING) < log.index("DEBT's kernels loaded")
+        assert "DEBT's kernels compiled" not in log
     finally:
         swarm.stop()
     log = (tmp_path / "compile.log").read_text()
@@ -241,3 +232,38 @@ def test_the_first_image_is_the_first_whole_one(zenoh_router: str, tmp_path: Pat
     assert swarm.report()["rovs"]["bluerov"]["first_image_s"] == round(
         first - swarm.command_started, 3
     )
+
+
+def test_the_decoders_half_of_a_parallel_compile_decodes_what_the_encoder_makes(
+    warm_cache: None,
+) -> None:
+    """The decoder's helper decodes a stored stream, so it must stay the encoder's: the
+    64-byte budget's stream is its prefix, and both decode to the warm-up image."""
+    image = debt.warm_up_image()
+    assert debt.encode(image, 4096) == debt.WARM_UP_STREAM
+    assert debt.encode(image, 64) == debt.WARM_UP_STREAM[:64]
+    assert debt.decode(debt.WARM_UP_STREAM).shape == image.shape
+
+
+@pytest.mark.parametrize("part", compiled.PARTS)
+def test_each_half_of_a_parallel_compile_runs_alone_without_the_lock(
+    compile_lock: Callable[[], None], part: str
+) -> None:
+    """The helpers run while their parent holds the exclusive lock: they must not wait
+    for it (they would wait for ever), nor say anything but their exit status."""
+    result = subprocess.run(
+        [sys.executable, "-m", "umci.codecs.compiled", "--part", part],
+        capture_output=True, text=True, timeout=PATIENCE_S, cwd=ROOT,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert WAITING not in result.stderr
+    assert result.stdout == ""
+
+
+def test_the_warm_up_child_refuses_an_unknown_argument() -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "umci.codecs.compiled", "--part", "everything"],
+        capture_output=True, text=True, timeout=PATIENCE_S, cwd=ROOT,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "usage:" in result.stderr

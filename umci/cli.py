@@ -15,6 +15,7 @@ from umci import __version__
 from umci.commands import config as config_cmd
 from umci.commands import debt as debt_cmd
 from umci.commands import frame as frame_cmd
+from umci.commands import pack as pack_cmd
 from umci.commands import runtime as runtime_cmd
 from umci.commands import sim as sim_cmd
 from umci.commands import vehicle as vehicle_cmd
@@ -23,7 +24,7 @@ from umci.errors import UmciError
 #: Exit status of a run stopped by a user error.
 EXIT_USAGE = 2
 
-_COMMANDS = (frame_cmd, config_cmd, debt_cmd, sim_cmd, runtime_cmd, vehicle_cmd)
+_COMMANDS = (frame_cmd, config_cmd, debt_cmd, sim_cmd, runtime_cmd, vehicle_cmd, pack_cmd)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -16,29 +16,56 @@ session parameters of the operator's fixed cycle
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import zenoh
 
 from umci import keys
 from umci.agents.autopilot import Autopilot, AutopilotParams
 from umci.agents.node import NodeLinks
 from umci.agents.sequence import SequenceFile
-from umci.camera import open_camera
-from umci.codecs import debt
+from umci.camera import Camera, open_camera
+from umci.codecs import compiled, debt
 from umci.config import Node
 from umci.runtime import messages
 from umci.simnet.rov import SEABED_BELOW_START_M, SimRov
 from umci.stack.frame import OPERATOR_ADDRESS, Frame
 from umci.stack.plan import Plan
 from umci.stack.profile import Profile
-from umci.stack.recovery import RecoveryParams
+from umci.stack.recovery import Position, RecoveryParams
 from umci.stack.rov_session import RovParams
 
 #: How often the true pose is published.
 POSE_INTERVAL_S = 0.5
+
+
+class CoderGate:
+    """A camera that shows no frame until DEBT's kernels are loaded.
+
+    The image pipeline codes each frame it gets; before the kernels are loaded a
+    frame would make numba load them on the agent's loop, or compile them there
+    while the swarm's own compile holds the lock (two compiles at once, the first
+    cycles seconds late). "No frame yet" is what a real camera says before its first
+    frame too, so the session goes on with statuses alone."""
+
+    def __init__(self, camera: Camera, ready: threading.Event):
+        self.inner = camera
+        self.ready = ready
+        self.width, self.height = camera.width, camera.height
+        self.deterministic = camera.deterministic
+
+    def capture(
+        self, position: Position, heading_deg: float = 0.0, *, colour: bool = False
+    ) -> np.ndarray | None:
+        if not self.ready.is_set():
+            return None
+        return self.inner.capture(position, heading_deg, colour=colour)
+
+    def close(self) -> None:
+        self.inner.close()
 
 
 class RovAgent:
@@ -57,18 +84,18 @@ class RovAgent:
         state_dir: Path | None = None,
     ):
         """``state_dir``: where the order sequence is kept across restarts (None: not kept)."""
-        # A restarted relay's children wait for its token: open the camera (the
-        # simulated one builds its seabed, half a second of numpy, which mostly runs
-        # without the GIL) while DEBT's kernels load.
-        with ThreadPoolExecutor(1, thread_name_prefix="camera") as pool:
-            camera = pool.submit(
-                open_camera,
-                node.camera,
-                seed=seed,
-                seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M,
-            )
-            debt.warm_up()
-            self.camera = camera.result()
+        camera = open_camera(
+            node.camera, seed=seed, seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M
+        )
+        #: Set once DEBT's kernels are loaded: the camera shows no frame before.
+        self.coder_ready = threading.Event()
+        if compiled.is_warm() or compiled.being_compiled():
+            # Load them (or wait for the swarm's compile, then load) in the background:
+            # the session answers polls with statuses meanwhile, images come after.
+            threading.Thread(target=self._load_coder, name="coder", daemon=True).start()
+        else:  # a lone node on a fresh install compiles before its stack runs
+            self._load_coder()
+        self.camera = CoderGate(camera, self.coder_ready)
         vehicle = None if builtin_vehicle else node.vehicle
         self.autopilot = (
             None
@@ -129,6 +156,10 @@ class RovAgent:
         self._pose = session.declare_publisher(
             keys.nav_pose(plan.scenario.swarm, node.name), encoding=zenoh.Encoding(messages.MSGPACK)
         )
+
+    def _load_coder(self) -> None:
+        debt.warm_up()
+        self.coder_ready.set()
 
     def start(self) -> None:
         if self.autopilot is not None:

@@ -10,6 +10,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -155,18 +156,34 @@ def _run_on_loop(
 ) -> None:
     """Run the coroutine ``body(loop, stop)`` on an asyncio loop; ``stop`` is set by SIGINT
     or SIGTERM; the session is closed at the end."""
+    try:
+        serve_on_loop(body, _stop_on_signals())
+    finally:
+        session.close()
+
+
+def serve_on_loop(
+    body: Callable[[asyncio.AbstractEventLoop, asyncio.Event], Any], stop: threading.Event
+) -> None:
+    """Run the coroutine ``body(loop, done)`` on a new asyncio loop in this thread; ``done``
+    is set once ``stop`` is. ``stop`` is set when ``body`` ends, however it ends, so that
+    the members of a pack (``umci pack``) end together.
+
+    The loop is the thread's own: a pack runs one per node, each in its thread, the
+    same code as a node in its own process."""
 
     async def main() -> None:
         loop = asyncio.get_running_loop()
-        stop = asyncio.Event()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
-        await body(loop, stop)
+        done = asyncio.Event()
+        waiter = loop.run_in_executor(None, stop.wait)
+        waiter.add_done_callback(lambda _: done.set())
+        try:
+            await body(loop, done)
+        finally:
+            stop.set()  # the waiter returns, and the loop's executor can shut down
+            await waiter
 
-    try:
-        asyncio.run(main())
-    finally:
-        session.close()
+    asyncio.run(main())
 
 
 def _scenario(args: argparse.Namespace) -> config.Scenario:
@@ -181,8 +198,18 @@ def _stop_on_signals() -> threading.Event:
     return stop
 
 
-def _logging() -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+def announce(line: str) -> None:
+    """Print ``line`` and its end in one write: the members of a pack print from their
+    threads, and ``print`` writes a text and its newline apart."""
+    sys.stdout.write(f"{line}\n")
+    sys.stdout.flush()
+
+
+def _logging(threads: bool = False) -> None:
+    """Log lines with their time and logger; ``threads``: and the thread, the member of a
+    pack (``umci pack``) that logs."""
+    where = "%(threadName)s %(name)s" if threads else "%(name)s"
+    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {where}: %(message)s")
 
 
 def run_router(args: argparse.Namespace) -> int:
@@ -299,17 +326,44 @@ def register_node(subparsers: Any) -> None:
 
 def run_node(args: argparse.Namespace) -> int:
     """Run one node until stopped."""
+    _logging()
+    scenario = _scenario(args)
+    spec = scenario.node(args.name)
+    session = _client(args)
+    options = NodeOptions(args.seed, args.builtin_vehicle, args.state_dir or _state_dir())
+    try:
+        serve_node(scenario, spec.name, session, _stop_on_signals(), options)
+    finally:
+        session.close()
+    return 0
+
+
+@dataclass(frozen=True)
+class NodeOptions:
+    """What ``umci node`` takes beyond the scenario and the node's name."""
+
+    seed: int = 1
+    builtin_vehicle: bool = False
+    state_dir: Path | None = None
+
+
+def serve_node(
+    scenario: config.Scenario,
+    name: str,
+    session: Any,
+    stop: threading.Event,
+    options: NodeOptions,
+) -> None:
+    """Run the node ``name`` on ``session`` in this thread until ``stop`` is set: the body
+    of ``umci node``, and of each node of a pack."""
     from umci.agents.node import NodeLinks
     from umci.stack.plan import Plan
     from umci.stack.profile import DEFAULT
 
-    _logging()
-    scenario = _scenario(args)
-    spec = scenario.node(args.name)
+    spec = scenario.node(name)
     plan = Plan(scenario, DEFAULT, io_latency_s=IO_LATENCY_S)
-    session = _client(args)
 
-    async def serve(loop: asyncio.AbstractEventLoop, stop: asyncio.Event) -> None:
+    async def serve(loop: asyncio.AbstractEventLoop, done: asyncio.Event) -> None:
         links = NodeLinks(scenario, plan, spec.name, session, loop, DEFAULT)
         agent: Any
         if spec.role.value == "operator":
@@ -320,8 +374,8 @@ def run_node(args: argparse.Namespace) -> int:
             from umci.agents.rov import RovAgent
 
             agent = RovAgent(
-                plan, DEFAULT, spec, session, links, seed=args.seed,
-                builtin_vehicle=args.builtin_vehicle, state_dir=args.state_dir or _state_dir(),
+                plan, DEFAULT, spec, session, links, seed=options.seed,
+                builtin_vehicle=options.builtin_vehicle, state_dir=options.state_dir,
             )  # fmt: skip
         agent.start()
         links.start()
@@ -330,15 +384,14 @@ def run_node(args: argparse.Namespace) -> int:
         else:
             downlinks = ", ".join(links.stack.links) or "none"
             medium = f"masters {downlinks}, upstream {links.stack.up or 'none'}"
-        print(f"umci node: {spec.name} ({spec.role.value}), {medium}", flush=True)
+        announce(f"umci node: {spec.name} ({spec.role.value}), {medium}")
         try:
-            await stop.wait()
+            await done.wait()
         finally:
             agent.close()
             links.close()
 
-    _run_on_loop(session, serve)
-    return 0
+    serve_on_loop(serve, stop)
 
 
 def _state_dir() -> Path:
@@ -359,9 +412,10 @@ def register_swarm(subparsers: Any) -> None:
             "at the end (--duration, Ctrl-C or SIGTERM) stop them all and print a report "
             "(the JSON schema of umci sim with --json, with each ROV's first_status_s and "
             "first_image_s: seconds from the command). Each child's output goes to a log "
-            "file (--logs). Before any node it compiles the image coder's kernels once "
-            "(a fresh install: about 15 s, said on stderr; later runs load them in under a "
-            "second). With no scenario, the built-in TWINBOT."
+            "file (--logs). A child compiles the image coder's kernels once, first (a fresh "
+            "install: about 15 s, said on stderr; later runs load them in under a second); "
+            "the nodes start as soon as it holds the compile lock, send statuses meanwhile "
+            "and images once it is done. With no scenario, the built-in TWINBOT."
         ),
     )
     swarm.add_argument("scenario", metavar="SCENARIO", nargs="?", type=Path, help="scenario file")
@@ -381,6 +435,17 @@ def register_swarm(subparsers: Any) -> None:
         help="sim: simulated modems (umci link sim); emulated: the real serial plugins "
         "(s100 for RF, s2cr for acoustic links) on emulated modems on ptys",
     )
+    swarm.add_argument(
+        "--pack",
+        type=int,
+        nargs="?",
+        const=os.cpu_count() or 1,
+        default=0,
+        metavar="N",
+        help="simulation on one computer: run every simulated modem in one process, every "
+        "simulated vehicle in one and the nodes in N (default: one per core) with umci "
+        "pack, rather than a process each; a large fleet then fits a laptop's memory",
+    )
     swarm.set_defaults(func=run_swarm)
 
 
@@ -393,6 +458,10 @@ def run_swarm(args: argparse.Namespace) -> int:
     from umci.runtime.swarm import Swarm, process_started
 
     command_started = process_started()
+    if args.pack < 0:
+        from umci.errors import UmciError
+
+        raise UmciError(f"--pack {args.pack}: expected a number of node processes, 1 or more")
     logs = args.logs or Path(tempfile.mkdtemp(prefix="umci-swarm-"))
     logs.mkdir(parents=True, exist_ok=True)
     path = args.scenario
@@ -409,6 +478,7 @@ def run_swarm(args: argparse.Namespace) -> int:
         args.listen,
         logs,
         emulated=args.modems == "emulated",
+        pack=args.pack,
         command_started=command_started,
     )
 
@@ -416,8 +486,8 @@ def run_swarm(args: argparse.Namespace) -> int:
         print(f"umci swarm: {line}", file=sys.stderr, flush=True)
 
     try:
-        # The kernels compile (or load) first, then a router that cannot listen raises
-        # here, one line, before any other child. False: stopped while compiling.
+        # A router that cannot listen raises here, one line, before any other child.
+        # False: stopped before the nodes started.
         if swarm.start(say, stop):
             say(
                 f"{scenario.swarm}, {len(swarm.children)} processes, router on {args.listen}, "

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import threading
 import time
+from dataclasses import dataclass, field
 from typing import Any
 
 import pydantic
@@ -17,6 +19,7 @@ from umci.commands.runtime import (
     _scenario_argument,
     _session_arguments,
     _stop_on_signals,
+    announce,
 )
 from umci.errors import UmciError
 
@@ -95,14 +98,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run_vehicle_sim(args: argparse.Namespace) -> int:
     """Run the simulated vehicle until stopped."""
-    from umci.simnet.vehicle import Vehicle
-    from umci.stack.recovery import Position
-    from umci.vehicle.ardusub import ArduSub
     from umci.vehicle.params import DEFAULT_RATES, Params
-    from umci.vehicle.sim import VehicleSim, open_link
 
     _logging()
-    params = Params(_assignments(args.param, "--param"))
+    assignments = _assignments(args.param, "--param")
+    Params(assignments)  # an unknown or out-of-range parameter is said before anything opens
     rates = _assignments(args.rate, "--rate")
     unknown = set(rates) - set(DEFAULT_RATES)
     if unknown:
@@ -115,31 +115,63 @@ def run_vehicle_sim(args: argparse.Namespace) -> int:
         if node.vehicle is None:
             raise UmciError(f"node {args.name!r} has no vehicle (it is the {node.role.value})")
     connection = _connection(args.mavlink, node)
+    stop = _stop_on_signals()
+    session = None if node is None else _client(args)
+    try:
+        options = VehicleOptions(assignments, rates, position_estimate=not args.no_position)
+        serve_vehicle(connection, node, swarm, session, stop, options)
+    finally:
+        if session is not None:
+            session.close()
+    return 0
+
+
+@dataclass(frozen=True)
+class VehicleOptions:
+    """What ``umci vehicle-sim`` takes beyond the vehicle and its connection."""
+
+    params: dict[str, float] = field(default_factory=dict)
+    rates: dict[str, float] = field(default_factory=dict)
+    position_estimate: bool = True
+
+
+def serve_vehicle(
+    connection: str,
+    node: config.Node | None,
+    swarm: str,
+    session: Any,
+    stop: threading.Event,
+    options: VehicleOptions,
+) -> None:
+    """Simulate ``node``'s vehicle (None: one at the origin) on ``connection`` in this thread
+    until ``stop`` is set, its true pose on Zenoh when there is a ``session``: the body of
+    ``umci vehicle-sim``, and of each vehicle of a pack."""
+    from umci.simnet.vehicle import Vehicle
+    from umci.stack.recovery import Position
+    from umci.vehicle.ardusub import ArduSub
+    from umci.vehicle.params import Params
+    from umci.vehicle.sim import VehicleSim, open_link
+
+    params = Params(options.params)
     pose = node.pose if node is not None else config.Pose()
     vehicle = Vehicle(Position(pose.north_m, pose.east_m, pose.down_m), pose.yaw_deg)
-    stop = _stop_on_signals()
     link = open_link(connection, system=int(params["SYSID_THISMAV"]))
-    session = None
     try:
         autopilot = ArduSub(
             vehicle,
             time.monotonic(),
             params=params,
-            rates=rates,
-            position_estimate=not args.no_position,
+            rates=options.rates,
+            position_estimate=options.position_estimate,
         )
         each_step = None
         where = "no Zenoh"
-        if node is not None:
-            session = _client(args)
+        if session is not None and node is not None:
             each_step, where = _pose_publisher(session, swarm, node.name)
-        print(f"umci vehicle-sim: MAVLink on {connection}, {where}", flush=True)
+        announce(f"umci vehicle-sim: MAVLink on {connection}, {where}")
         VehicleSim(link, autopilot, each_step=each_step).run(stop)
     finally:
         link.close()
-        if session is not None:
-            session.close()
-    return 0
 
 
 def _assignments(items: list[str], option: str) -> dict[str, float]:

@@ -23,12 +23,14 @@ terminal to the supervisor, which then stops the children in order (the nodes
 before the channel service and the router), rather than to every process at once.
 
 Before any node, a child of its own compiles DEBT's kernels (or, with numba's cache
-warm, loads them in under a second) and the swarm waits for it: on a fresh install
-the nodes would otherwise each compile them at once on the same cores (six did for
-105 s before the first status). The router and the other children, which do not use
-the coder, start meanwhile. The terminal says so and counts the kernels done.
-Nodes that load the kernels afterwards find the cache warm; should another process
-compile at the same time, :mod:`umci.codecs.compiled` makes each wait for it.
+warm, loads them in under a second), at a lower priority: on a fresh install the
+nodes would otherwise each compile them at once on the same cores (six did for 105 s
+before the first status). The nodes start once that child holds the compile lock
+(:mod:`umci.codecs.compiled`), so none of them can compile: each runs its stack and
+sends statuses at once, and loads the kernels, then sends images, when the compile is
+done (a cold compile is longer than a TWINBOT ROV's first status takes). The router
+and the other children, which do not use the coder, start with the child. The
+terminal says so and counts the kernels done.
 
 The router starts first and alone: a swarm whose router cannot listen (the port of
 another swarm) stops with one line before any other child could join that other
@@ -91,9 +93,11 @@ MAX_SAMPLE_BYTES = 1 << 20
 KEEPER = ["/bin/sh", "-c", "read line; kill -s KILL 0"]
 #: Linux's prctl option that asks for a signal when the parent thread exits.
 PR_SET_PDEATHSIG = 1
-#: The child that compiles (or loads) DEBT's kernels before any node starts; it says
+#: The child that compiles (or loads) DEBT's kernels, started before any node; it says
 #: what it does as JSON lines on stdout (:func:`umci.codecs.compiled.main`).
 WARM_UP = [sys.executable, "-m", "umci.codecs.compiled"]
+#: How much lower the warm-up child's priority is than the nodes' (``nice``).
+WARM_UP_NICE = 10
 #: How often the terminal hears how far a cold compile is.
 PROGRESS_INTERVAL_S = 2.0
 
@@ -114,6 +118,24 @@ class Child:
     due: float = 0.0
     #: It loads DEBT's kernels (a node): started once they are compiled.
     needs_codec: bool = False
+
+
+def _deal(names: list[str], hands: int) -> list[list[str]]:
+    """``names`` dealt in turn into at most ``hands`` groups of about the same size."""
+    hands = max(1, min(hands, len(names)))
+    return [names[i::hands] for i in range(hands)]
+
+
+@dataclass
+class _Progress:
+    """How far a cold compile is: numba's index files, when it began (wall clock) and
+    how many of them were last said to be written."""
+
+    indexes: list[str] | None = None
+    since: float = 0.0
+    shown: int = -1
+    #: The child has said all it will (its stdout closed).
+    ended: bool = False
 
 
 @dataclass
@@ -140,9 +162,12 @@ class Swarm:
         log_dir: Path,
         *,
         emulated: bool = False,
+        pack: int = 0,
         command_started: float | None = None,
     ):
-        """``command_started``: when the user's command began (monotonic; default now),
+        """``pack``: run the simulated modems in one process (``umci pack``), the simulated
+        vehicles in another and the nodes in ``pack`` (0: a process for each).
+        ``command_started``: when the user's command began (monotonic; default now),
         what the report's ``first_status_s`` and ``first_image_s`` count from."""
         self.scenario = scenario
         self.endpoint = endpoint
@@ -153,10 +178,14 @@ class Swarm:
             Child("router", [*umci, "router", "--listen", endpoint], log_dir / "router.log")
         ]
         self.children.append(Child("simnet", [*umci, "simnet", *common], log_dir / "simnet.log"))
+        packed: dict[str, list[str]] = {"--link": [], "--vehicle": []}
         for link in scenario.links:
             device = _device(scenario, link.name) if emulated else "sim"
             for node in link.nodes:
                 where = ["--node", node, "--link", link.name]
+                if device == "sim" and pack:
+                    packed["--link"].append(f"{link.name}/{node}")
+                    continue
                 if device != "sim":
                     pty = log_dir / f"pty-{link.name}-{node}"
                     self.children.append(
@@ -176,6 +205,9 @@ class Swarm:
                 )
         for rov in scenario.rovs:
             if rov.vehicle is not None and rov.vehicle.simulated:
+                if pack:
+                    packed["--vehicle"].append(rov.name)
+                    continue
                 self.children.append(
                     Child(
                         f"vehicle {rov.name}",
@@ -183,17 +215,35 @@ class Swarm:
                         log_dir / f"vehicle-{rov.name}.log",
                     )
                 )
+        for option, kind in (("--link", "links"), ("--vehicle", "vehicles")):
+            if packed[option]:
+                members = [arg for item in packed[option] for arg in (option, item)]
+                self.children.append(
+                    Child(kind, [*umci, "pack", *common, *members], log_dir / f"{kind}.log")
+                )
         # A restarted ROV node resumes its order sequence from the state directory.
         state = ["--state-dir", str(log_dir / "state")]
-        for node in scenario.nodes:
-            self.children.append(
-                Child(
-                    f"node {node.name}",
-                    [*umci, "node", *common, "--name", node.name, *state],
-                    log_dir / f"node-{node.name}.log",
-                    needs_codec=True,
+        if pack:
+            for i, names in enumerate(_deal([n.name for n in scenario.nodes], pack), 1):
+                members = [arg for name in names for arg in ("--node", name)]
+                self.children.append(
+                    Child(
+                        f"nodes {i}",
+                        [*umci, "pack", *common, *members, *state],
+                        log_dir / f"nodes-{i}.log",
+                        needs_codec=True,
+                    )
                 )
-            )
+        else:
+            for node in scenario.nodes:
+                self.children.append(
+                    Child(
+                        f"node {node.name}",
+                        [*umci, "node", *common, "--name", node.name, *state],
+                        log_dir / f"node-{node.name}.log",
+                        needs_codec=True,
+                    )
+                )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
         self.plugins: dict[str, dict[str, Any]] = {}
         #: The plugins a state may come from: ``<link>/<node>`` of the scenario's links.
@@ -229,12 +279,14 @@ class Swarm:
         self, say: Callable[[str], None] = lambda line: None, stop: threading.Event | None = None
     ) -> bool:
         """Start every child: the router first and alone, the others once it listens,
-        the nodes once DEBT's kernels are warm (:meth:`warm_up`, begun with the router:
-        the other children start on the cores the compile leaves). False when ``stop``
-        was set during the warm-up (no node was started).
+        the nodes once DEBT's warm-up child has the compile lock (:meth:`warm_up`, begun
+        with the router). False when ``stop`` was set before the nodes started.
 
-        Raises :class:`UmciError` (one line) when the router cannot listen, with no
-        other child started and the router stopped, or when the kernels do not compile.
+        The nodes then run while a cold cache compiles: they never compile (the lock
+        is held), they answer with statuses, and each loads the kernels and sends
+        images once the compile is done, followed in the background (``say`` hears its
+        progress). Raises :class:`UmciError` (one line) when the router cannot listen,
+        with no other child started and the router stopped.
         """
         self.log_dir.mkdir(parents=True, exist_ok=True)
         check_endpoint_free(self.endpoint)
@@ -245,7 +297,7 @@ class Swarm:
         for child in others:
             if not child.needs_codec:
                 self._spawn(child)
-        if not self.warm_up(say, stop):
+        if not self.warm_up(say, stop, until_locked=True):
             return False
         for child in others:
             if child.needs_codec:
@@ -262,7 +314,8 @@ class Swarm:
                 stdout=subprocess.PIPE,
                 stderr=out,
                 env={**os.environ, "PYTHONUNBUFFERED": "1"},
-                preexec_fn=_in_group(self._group(), os.getpid()),
+                # The nodes run while it compiles: their slots come first.
+                preexec_fn=_in_group(self._group(), os.getpid(), nice=WARM_UP_NICE),
             )
         self._warm_started = time.monotonic()
         self._warm_events = queue.Queue()
@@ -271,20 +324,53 @@ class Swarm:
         ).start()
 
     def warm_up(
-        self, say: Callable[[str], None] = lambda line: None, stop: threading.Event | None = None
+        self,
+        say: Callable[[str], None] = lambda line: None,
+        stop: threading.Event | None = None,
+        *,
+        until_locked: bool = False,
     ) -> bool:
         """Wait for DEBT's kernels to be compiled or loaded (in a child, begun now unless
         :meth:`start` began it), telling ``say`` when they compile (with the kernels done
         so far) or wait for another process's compile. False when ``stop`` was set
-        first (the child is killed); raises :class:`UmciError` when it fails."""
+        first (the child is killed); raises :class:`UmciError` when it fails.
+
+        ``until_locked``: return as soon as the child has the lock (or waits for the
+        process that has it), and follow the rest in a thread, which says a failure
+        rather than raise it (the nodes would then compile, one at a time)."""
         if self._warming is None:
             self._begin_warm_up()
-        proc = self._warming
-        assert proc is not None
+        progress = _Progress()
+        if not self._watch_warm_up(say, stop, progress, until_locked):
+            return False
+        if progress.ended or not until_locked:
+            self._warm_up_done(say)
+            return True
+
+        def follow() -> None:
+            self._watch_warm_up(say, None, progress, until_locked=False)
+            try:
+                self._warm_up_done(say)
+            except UmciError as exc:
+                say(f"{exc}: each node will compile it in turn")
+
+        threading.Thread(target=follow, name="warm-up", daemon=True).start()
+        return True
+
+    def _watch_warm_up(
+        self,
+        say: Callable[[str], None],
+        stop: threading.Event | None,
+        progress: _Progress,
+        until_locked: bool,
+    ) -> bool:
+        """Say what the warm-up child says, until it ends (or, ``until_locked``, until
+        its first phase); False when ``stop`` was set first (the child is killed)."""
         path = self.log_dir / "compile.log"
-        compiling: dict[str, Any] | None = None
-        shown = -1
         while True:
+            proc = self._warming
+            if proc is None:  # stopped meanwhile
+                return False
             if stop is not None and stop.is_set():
                 proc.kill()
                 proc.wait()
@@ -295,40 +381,51 @@ class Swarm:
             except queue.Empty:
                 event = {}
             if event is None:
-                break
+                progress.ended = True
+                return True
             phase = event.get("phase")
             if phase == "waiting":
                 say(f"waiting for another process compiling the image coder (see {path})")
             elif phase == "compiling":
-                compiling = {"indexes": event.get("indexes", []), "since": event.get("since", 0)}
-                shown = 0
+                progress.indexes = event.get("indexes", [])
+                progress.since = event.get("since", 0)
+                progress.shown = 0
                 say(
                     f"compiling the image coder, first run only: ~{event.get('estimate_s')} s "
-                    f"({len(compiling['indexes'])} kernels)"
+                    f"({len(progress.indexes)} kernels); the nodes start meanwhile and send "
+                    "images once it is done"
                 )
             elif phase == "done":
                 self.compiled = bool(event.get("compiled"))
-            if compiling is not None and phase != "done":
-                done = _fresh(compiling["indexes"], compiling["since"])
-                if done != shown:
-                    shown = done
+            if progress.indexes is not None and phase != "done":
+                done = _fresh(progress.indexes, progress.since)
+                if done != progress.shown:
+                    progress.shown = done
                     elapsed = time.monotonic() - self._warm_started
                     say(
-                        f"compiling the image coder: {done}/{len(compiling['indexes'])} "
+                        f"compiling the image coder: {done}/{len(progress.indexes)} "
                         f"kernels, {elapsed:.0f} s"
                     )
+            if until_locked and phase is not None:
+                return True
+
+    def _warm_up_done(self, say: Callable[[str], None]) -> None:
+        """The warm-up child has said all: reap it, say how it went, raise if it failed."""
+        proc = self._warming
+        if proc is None:
+            return
         proc.wait()
         self._warming = None
         self.warm_up_s = time.monotonic() - self._warm_started
         if proc.returncode != 0:
+            path = self.log_dir / "compile.log"
             last = _read_from(path, 0).strip().splitlines()[-1:] or ["(nothing in its log)"]
             raise UmciError(
                 f"the image coder did not compile (exit {proc.returncode}): "
                 f"{_shorten(last[0])}; see {path}"
             )
         if self.compiled:
-            say(f"image coder compiled in {self.warm_up_s:.0f} s; later runs load it")
-        return True
+            say(f"image coder compiled in {self.warm_up_s:.0f} s; the nodes load it now")
 
     def listen(self) -> None:
         """Subscribe to the ROVs' statuses and images and the plugins' states (what the
@@ -598,7 +695,7 @@ class Swarm:
             # The peak of the children's total resident memory (MB), every process of
             # their groups counted.
             "children_rss_mb": round(self.children_rss_mb, 1),
-            # The kernels' warm-up before any node: seconds, and whether it compiled.
+            # The kernels' warm-up (begun before any node): seconds, and whether it compiled.
             "codec_warm_up_s": None if self.warm_up_s is None else round(self.warm_up_s, 3),
             "codec_compiled": self.compiled,
         }
@@ -645,9 +742,9 @@ def _device(scenario: Scenario, link: str) -> str:
     return {Medium.RF: "s100", Medium.ACOUSTIC: "s2cr"}.get(medium, "sim")
 
 
-def _in_group(group: int, supervisor: int) -> Callable[[], None]:
+def _in_group(group: int, supervisor: int, nice: int = 0) -> Callable[[], None]:
     """What a child runs before its program: join ``group``, and on Linux ask to be
-    killed when the supervisor goes.
+    killed when the supervisor goes; ``nice``: lower its priority by that much.
 
     The signal comes when the thread that started the child exits: the swarm starts
     and restarts its children from its main thread only. A supervisor that died
@@ -658,6 +755,8 @@ def _in_group(group: int, supervisor: int) -> Callable[[], None]:
 
     def setup() -> None:
         os.setpgid(0, group)
+        if nice:
+            os.nice(nice)
         if prctl is not None:
             prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
             if os.getppid() != supervisor:

@@ -1,0 +1,89 @@
+"""``umci pack`` and ``umci swarm --pack``: several simulated members in one process.
+
+The members of a pack run the code of their own commands on one Zenoh session: a
+packed swarm must carry the same traffic as one process per member, with a handful of
+processes, and a pack refuses what its scenario does not have before anything starts.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import free_port
+from tests.helpers import ROOT, run_umci
+from umci import config
+from umci.runtime.swarm import Swarm
+
+TWINBOT = config.load_packaged("twinbot")
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        ([], "nothing to run"),
+        (["--link", "rf9/iv1"], "rf9"),
+        (["--link", "rf1"], "expected LINK/NODE"),
+        (["--link", "vlc1/scout"], "not on link"),
+        (["--vehicle", "operator"], "no simulated vehicle"),
+        (["--node", "nobody"], "nobody"),
+        (["--node", "iv1", "--node", "iv1"], "given twice: node iv1"),
+    ],
+)
+def test_a_pack_refuses_what_its_scenario_does_not_have(args: list[str], says: str) -> None:
+    # A port nobody listens on: the pack must refuse before it opens a session.
+    result = run_umci("pack", *args, "--connect", f"tcp/127.0.0.1:{free_port()}")
+    assert result.returncode == 2, result.stderr
+    assert says in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+def test_a_packed_swarm_has_a_process_per_kind_and_the_nodes_dealt_among_n(
+    tmp_path: Path,
+) -> None:
+    swarm = Swarm(TWINBOT, tmp_path / "s.yaml", "tcp/127.0.0.1:1", tmp_path, pack=2)
+    names = [child.name for child in swarm.children]
+    assert names == ["router", "simnet", "links", "vehicles", "nodes 1", "nodes 2"]
+    by_name = {child.name: child.args for child in swarm.children}
+    packed_nodes = [
+        arg
+        for name in ("nodes 1", "nodes 2")
+        for option, arg in zip(by_name[name], by_name[name][1:], strict=False)
+        if option == "--node"
+    ]
+    assert sorted(packed_nodes) == sorted(node.name for node in TWINBOT.nodes)
+    links = by_name["links"]
+    assert links.count("--link") == sum(len(link.nodes) for link in TWINBOT.links)
+    assert by_name["vehicles"].count("--vehicle") == len(TWINBOT.rovs)
+    # Only the nodes wait for the image coder.
+    assert [c.name for c in swarm.children if c.needs_codec] == ["nodes 1", "nodes 2"]
+
+
+def test_a_packed_twinbot_swarm_carries_every_rovs_statuses_and_images(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    result = subprocess.run(
+        [sys.executable, "-m", "umci", "swarm", "--pack", "2", "--duration", "80", "--json",
+         "--listen", endpoint, "--logs", str(tmp_path)],
+        capture_output=True, text=True, cwd=ROOT, timeout=200,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["restarts"] == {}
+    for name, rov in report["rovs"].items():
+        assert rov["first_status_s"] is not None, name
+        assert rov["images_delivered"] >= 1, name
+    assert all(plugin["state"] == "up" for plugin in report["plugins"].values())
+    assert len(report["plugins"]) == sum(len(link.nodes) for link in TWINBOT.links)
+    # Each member logs under its own name, and printed its line whole.
+    nodes_log = (tmp_path / "nodes-1.log").read_text() + (tmp_path / "nodes-2.log").read_text()
+    for node in TWINBOT.nodes:
+        assert f"umci node: {node.name} ({node.role.value})" in nodes_log, node.name
+    for line in nodes_log.splitlines():
+        assert line.count("umci node:") <= 1, line
+    vehicles_log = (tmp_path / "vehicles.log").read_text()
+    for rov in TWINBOT.rovs:
+        assert f"vehicle {rov.name} " in vehicles_log, rov.name  # the thread's name

@@ -142,27 +142,29 @@ def test_a_process_that_finds_the_coder_being_compiled_waits_then_loads_it(
     assert after[-1] == "loaded"
 
 
-def test_the_nodes_start_once_the_compile_holds_the_lock_and_never_compile(
+@pytest.mark.realtime
+def test_the_nodes_run_while_the_coder_compiles_and_never_compile_it(
     tmp_path: Path, compile_lock: Callable[[], None]
 ) -> None:
-    """``Swarm.start`` begins its warm-up child first and starts the nodes only once
-    that child has the compile lock or waits for whoever has it (held here, as by a
-    process compiling). The nodes then run without the coder: the ROV's statuses come,
-    no image, and its node waits for the lock rather than compile. Once the lock goes,
-    the child and the node load the warm cache and the images come."""
+    """``Swarm.start`` begins its warm-up child first and every other child with it; the
+    nodes are told never to compile the coder. With the compile lock held (here, as by
+    a process compiling) the ROV's statuses come and no image, and its node waits for
+    the lock. Once the lock goes, the child and the node load the warm cache and the
+    images come."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     swarm = Swarm(config.load_scenario(MERBOTS), MERBOTS, endpoint, tmp_path)
     nodes = [child for child in swarm.children if child.name.startswith("node ")]
-    said: list[tuple[float, str]] = []
+    assert len(nodes) == 2
+    assert all("--wait-for-coder" in child.args for child in nodes)
+    said: list[str] = []
     try:
-        assert swarm.start(lambda line: said.append((time.monotonic(), line)))
-        (waiting_at,) = [t for t, line in said if WAITING in line]
-        assert len(nodes) == 2
-        assert all(child.proc is not None and child.started >= waiting_at for child in nodes)
+        swarm.start(said.append)
+        assert all(child.proc is not None for child in swarm.children)
         rov_log = tmp_path / "node-bluerov.log"
         try:
             assert wait_for(lambda: swarm.rows()[0]["statuses"] >= 2, PATIENCE_S), swarm.rows()
             assert wait_for(lambda: WAITING in rov_log.read_text(), PATIENCE_S)
+            assert wait_for(lambda: any(WAITING in line for line in said), PATIENCE_S), said
             assert swarm.rows()[0]["images"] == 0
             assert swarm.warm_up_s is None  # still waiting
         finally:
@@ -177,6 +179,36 @@ def test_the_nodes_start_once_the_compile_holds_the_lock_and_never_compile(
         swarm.stop()
     log = (tmp_path / "compile.log").read_text()
     assert log.index(WAITING) < log.index("DEBT's kernels loaded")
+
+
+def test_a_process_told_not_to_compile_waits_on_a_cold_cache_nobody_compiles(
+    tmp_path: Path,
+) -> None:
+    """What a swarm's node does on a fresh install before the warm-up child has the
+    lock: it finds the cache cold and the lock free, and still compiles nothing (numba
+    writes no cache file), saying once that it waits."""
+    cache = tmp_path / "numba-cache"  # empty: a cold cache
+    code = (
+        "import logging; logging.basicConfig(level=logging.INFO); "
+        "from umci.codecs import debt; debt.warm_up(compile=False); print('loaded')"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True, env=env, cwd=ROOT,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None
+        first = proc.stdout.readline()
+        assert WAITING in first, first
+        time.sleep(3 * compiled.WAIT_POLL_S)  # several looks at the cache
+        assert proc.poll() is None
+        assert not list(cache.rglob("*.nbi"))
+        assert not list(cache.rglob("*.nbc"))
+    finally:
+        proc.kill()
+        out = proc.communicate(timeout=PATIENCE_S)[0]
+    assert out.count(WAITING) == 0  # said once, before the loop (the first line)
 
 
 def test_the_report_gives_each_rovs_first_status_and_image_from_the_command() -> None:

@@ -36,6 +36,8 @@ links:
 HOSTS = ("op", "relay", "end")
 PORT = 7447
 
+pytestmark = pytest.mark.realtime
+
 
 def _ip(*args: str) -> None:
     subprocess.run(["ip", *args], check=True, capture_output=True)

@@ -42,6 +42,8 @@ MAVSDK_SYSTEM = 245
 #: How long a reading may take to come (streams at 10 Hz, requests retried by MAVSDK).
 WAIT_S = 10.0
 
+pytestmark = pytest.mark.realtime
+
 
 def until(read: Callable[[], T], good: Callable[[T], bool], what: str) -> T:
     """Read until ``good`` holds (MAVSDK's blocking getters return the latest value)."""

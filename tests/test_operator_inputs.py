@@ -224,6 +224,7 @@ def rov_frame(x_cm: int, trunk: bytes = b"") -> bytes:
     return encode_frame(Frame(encode_rov_pdu(pdu), 1, 0))
 
 
+@pytest.mark.realtime
 def test_statuses_keep_coming_while_a_big_image_decodes(tmp_path: Path) -> None:
     """A 2048² camera makes a one-trunk prefix cost most of a second to decode and
     render. Statuses that arrive after the prefix are published before its image:

@@ -59,10 +59,12 @@ def test_a_packed_swarm_has_a_process_per_kind_and_the_nodes_dealt_among_n(
     links = by_name["links"]
     assert links.count("--link") == sum(len(link.nodes) for link in TWINBOT.links)
     assert by_name["vehicles"].count("--vehicle") == len(TWINBOT.rovs)
-    # Only the nodes wait for the image coder.
-    assert [c.name for c in swarm.children if c.needs_codec] == ["nodes 1", "nodes 2"]
+    # Only the nodes use the image coder, and they leave its compile to the swarm.
+    waiting = [c.name for c in swarm.children if "--wait-for-coder" in c.args]
+    assert waiting == ["nodes 1", "nodes 2"]
 
 
+@pytest.mark.realtime
 def test_a_packed_twinbot_swarm_carries_every_rovs_statuses_and_images(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     result = subprocess.run(

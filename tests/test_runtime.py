@@ -31,6 +31,8 @@ ROOT = Path(__file__).resolve().parent.parent
 MERBOTS = ROOT / "deploy" / "merbots.yaml"
 UMCI = [sys.executable, "-m", "umci"]
 
+pytestmark = pytest.mark.realtime
+
 
 class Processes:
     """Child processes started by a test, all stopped at its end."""

@@ -76,9 +76,12 @@ def leftovers() -> Iterator[list[int]]:
                 os.kill(pid, signal.SIGKILL)
 
 
-pytestmark = pytest.mark.skipif(
-    not sys.platform.startswith("linux"), reason="reads /proc to find the children"
-)
+pytestmark = [
+    pytest.mark.realtime,
+    pytest.mark.skipif(
+        not sys.platform.startswith("linux"), reason="reads /proc to find the children"
+    ),
+]
 
 
 def test_every_child_of_a_killed_swarm_dies_with_it(tmp_path: Path, leftovers: list[int]) -> None:

@@ -82,19 +82,24 @@ class RovAgent:
         seed: int = 1,
         builtin_vehicle: bool = False,
         state_dir: Path | None = None,
+        compile_coder: bool = True,
     ):
-        """``state_dir``: where the order sequence is kept across restarts (None: not kept)."""
+        """``state_dir``: where the order sequence is kept across restarts (None: not kept).
+        ``compile_coder`` False: never compile DEBT's kernels, wait for another process
+        (``umci swarm``'s warm-up) to have compiled them."""
         camera = open_camera(
             node.camera, seed=seed, seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M
         )
         #: Set once DEBT's kernels are loaded: the camera shows no frame before.
         self.coder_ready = threading.Event()
-        if compiled.is_warm() or compiled.being_compiled():
+        if not compile_coder or compiled.is_warm() or compiled.being_compiled():
             # Load them (or wait for the swarm's compile, then load) in the background:
             # the session answers polls with statuses meanwhile, images come after.
-            threading.Thread(target=self._load_coder, name="coder", daemon=True).start()
+            threading.Thread(
+                target=self._load_coder, args=(compile_coder,), name="coder", daemon=True
+            ).start()
         else:  # a lone node on a fresh install compiles before its stack runs
-            self._load_coder()
+            self._load_coder(compile_coder)
         self.camera = CoderGate(camera, self.coder_ready)
         vehicle = None if builtin_vehicle else node.vehicle
         self.autopilot = (
@@ -157,8 +162,8 @@ class RovAgent:
             keys.nav_pose(plan.scenario.swarm, node.name), encoding=zenoh.Encoding(messages.MSGPACK)
         )
 
-    def _load_coder(self) -> None:
-        debt.warm_up()
+    def _load_coder(self, may_compile: bool) -> None:
+        debt.warm_up(compile=may_compile)
         self.coder_ready.set()
 
     def start(self) -> None:

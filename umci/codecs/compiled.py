@@ -43,6 +43,8 @@ LOCK_NAME = "umci-debt.lock"
 #: What a cold compile takes alone on one core of this project's 2-core laptop
 #: (measured 2026-12-17: 13.1 s, plus the interpreter); said before it starts.
 COLD_COMPILE_S = 15
+#: How often a process that must not compile looks whether the cache is warm yet.
+WAIT_POLL_S = 0.5
 
 log = logging.getLogger(__name__)
 
@@ -153,6 +155,7 @@ def once(
     report: Callable[[Phase], None] = lambda phase: None,
     *,
     cold: Callable[[], None] | None = None,
+    compile: bool = True,
 ) -> bool:
     """Run ``work`` (the first calls of the kernels) so that it compiles only when no
     other process does; True when this process compiled.
@@ -160,7 +163,9 @@ def once(
     A warm cache is loaded under a shared lock; a cold one is compiled under an
     exclusive lock, and checked again once the lock is held: a process that waited
     for another's compile finds the cache warm and loads it. ``cold``, when given, runs
-    first on a cold cache, under the lock (:func:`compile_in_parallel`).
+    first on a cold cache, under the lock (:func:`compile_in_parallel`). ``compile``
+    False: never compile, wait (checking every :data:`WAIT_POLL_S`) until another
+    process has (``umci swarm``'s nodes, whose supervisor compiles).
     """
     path = lock_path()
     started = time.monotonic()
@@ -172,11 +177,19 @@ def once(
         report(Phase.WAITING)
 
     with path.open("ab") as file:
-        with _locked(file, fcntl.LOCK_SH, waiting):
-            warm = is_warm()
-            if warm:
-                report(Phase.LOADING)
-                work()
+        said = False
+        while True:
+            with _locked(file, fcntl.LOCK_SH, waiting):
+                warm = is_warm()
+                if warm:
+                    report(Phase.LOADING)
+                    work()
+            if warm or compile:
+                break
+            if not said:
+                said = True
+                waiting()
+            time.sleep(WAIT_POLL_S)
         if not warm:
             with _locked(file, fcntl.LOCK_EX, waiting):
                 warm = is_warm()

@@ -505,7 +505,10 @@ def _to_image(planes: list[np.ndarray], info: StreamInfo) -> np.ndarray:
 
 
 def warm_up(
-    report: Callable[[compiled.Phase], None] = lambda phase: None, *, parallel: bool = False
+    report: Callable[[compiled.Phase], None] = lambda phase: None,
+    *,
+    parallel: bool = False,
+    compile: bool = True,
 ) -> bool:
     """Load (or compile) the coder's kernels now; True when this process compiled them.
 
@@ -516,10 +519,11 @@ def warm_up(
     the others wait and load. ``report`` hears whether it waits, compiles or loads.
     ``parallel``: a cold cache is compiled by two helper processes at once, the
     encoder's kernels in one and the decoder's in the other (10 s rather than 15 on
-    two cores; :func:`umci.codecs.compiled.compile_in_parallel`).
+    two cores; :func:`umci.codecs.compiled.compile_in_parallel`). ``compile`` False:
+    never compile here, wait for another process to have compiled them.
     """
     cold = compiled.compile_in_parallel if parallel else None
-    return compiled.once(_exercise, report, cold=cold)
+    return compiled.once(_exercise, report, cold=cold, compile=compile)
 
 
 def warm_up_image() -> np.ndarray:

@@ -39,6 +39,7 @@ from umci.commands.runtime import (
     _state_dir,
     _stop_on_signals,
     serve_node,
+    wait_for_coder_argument,
 )
 from umci.errors import UmciError
 
@@ -86,6 +87,7 @@ def register(subparsers: Any) -> None:
         default=None,
         help="where the ROVs keep their order sequences (as umci node)",
     )
+    wait_for_coder_argument(pack)
     _session_arguments(pack)
     pack.set_defaults(func=run_pack)
 
@@ -118,7 +120,9 @@ def members(args: argparse.Namespace, scenario: config.Scenario) -> list[Member]
         body = partial(_vehicle, connection=other_end(rov.vehicle.mavlink), rov=rov,
                        swarm=scenario.swarm)  # fmt: skip
         found.append(Member(f"vehicle {name}", body))
-    options = NodeOptions(args.seed, state_dir=args.state_dir or _state_dir())
+    options = NodeOptions(
+        args.seed, state_dir=args.state_dir or _state_dir(), compile_coder=not args.wait_for_coder
+    )
     for name in args.node:
         spec = scenario.node(name)
         body = partial(_node, scenario=scenario, name=spec.name, options=options)

@@ -320,8 +320,19 @@ def register_node(subparsers: Any) -> None:
         help="where a ROV keeps its order sequence, so that a restarted node does not carry "
         "out an order twice (default: $XDG_STATE_HOME/umci or ~/.local/state/umci)",
     )
+    wait_for_coder_argument(node)
     _session_arguments(node)
     node.set_defaults(func=run_node)
+
+
+def wait_for_coder_argument(parser: argparse.ArgumentParser) -> None:
+    """``--wait-for-coder``, for the nodes of ``umci swarm`` (which compiles the coder)."""
+    parser.add_argument(
+        "--wait-for-coder",
+        action="store_true",
+        help="never compile the image coder's kernels: on a cold cache, send statuses "
+        "without images until another process (umci swarm's warm-up) has compiled them",
+    )
 
 
 def run_node(args: argparse.Namespace) -> int:
@@ -330,7 +341,12 @@ def run_node(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     spec = scenario.node(args.name)
     session = _client(args)
-    options = NodeOptions(args.seed, args.builtin_vehicle, args.state_dir or _state_dir())
+    options = NodeOptions(
+        args.seed,
+        args.builtin_vehicle,
+        args.state_dir or _state_dir(),
+        compile_coder=not args.wait_for_coder,
+    )
     try:
         serve_node(scenario, spec.name, session, _stop_on_signals(), options)
     finally:
@@ -345,6 +361,8 @@ class NodeOptions:
     seed: int = 1
     builtin_vehicle: bool = False
     state_dir: Path | None = None
+    #: False: never compile the image coder, wait for the process that does.
+    compile_coder: bool = True
 
 
 def serve_node(
@@ -376,6 +394,7 @@ def serve_node(
             agent = RovAgent(
                 plan, DEFAULT, spec, session, links, seed=options.seed,
                 builtin_vehicle=options.builtin_vehicle, state_dir=options.state_dir,
+                compile_coder=options.compile_coder,
             )  # fmt: skip
         agent.start()
         links.start()
@@ -412,10 +431,10 @@ def register_swarm(subparsers: Any) -> None:
             "at the end (--duration, Ctrl-C or SIGTERM) stop them all and print a report "
             "(the JSON schema of umci sim with --json, with each ROV's first_status_s and "
             "first_image_s: seconds from the command). Each child's output goes to a log "
-            "file (--logs). A child compiles the image coder's kernels once, first (a fresh "
-            "install: about 15 s, said on stderr; later runs load them in under a second); "
-            "the nodes start as soon as it holds the compile lock, send statuses meanwhile "
-            "and images once it is done. With no scenario, the built-in TWINBOT."
+            "file (--logs). A child compiles the image coder's kernels once (a fresh install: "
+            "about 15 s, said on stderr; later runs load them in under a second); the nodes "
+            "never compile them, they send statuses meanwhile and images once it is done. "
+            "With no scenario, the built-in TWINBOT."
         ),
     )
     swarm.add_argument("scenario", metavar="SCENARIO", nargs="?", type=Path, help="scenario file")
@@ -486,23 +505,21 @@ def run_swarm(args: argparse.Namespace) -> int:
         print(f"umci swarm: {line}", file=sys.stderr, flush=True)
 
     try:
-        # A router that cannot listen raises here, one line, before any other child.
-        # False: stopped before the nodes started.
-        if swarm.start(say, stop):
-            say(
-                f"{scenario.swarm}, {len(swarm.children)} processes, router on {args.listen}, "
-                f"logs in {logs}"
-            )
-            deadline = None if args.duration is None else time.monotonic() + args.duration
-            with _live_table(swarm) as refresh:
-                shown = 0.0
-                while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
-                    for note in swarm.supervise():
-                        say(note)
-                    if time.monotonic() - shown >= TABLE_INTERVAL_S:
-                        refresh()
-                        shown = time.monotonic()
-                    stop.wait(SUPERVISE_INTERVAL_S)
+        swarm.start(say)  # a router that cannot listen raises, one line, before the others
+        say(
+            f"{scenario.swarm}, {len(swarm.children)} processes, router on {args.listen}, "
+            f"logs in {logs}"
+        )
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        with _live_table(swarm) as refresh:
+            shown = 0.0
+            while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+                for note in swarm.supervise():
+                    say(note)
+                if time.monotonic() - shown >= TABLE_INTERVAL_S:
+                    refresh()
+                    shown = time.monotonic()
+                stop.wait(SUPERVISE_INTERVAL_S)
     finally:
         swarm.stop()
     report = swarm.report()

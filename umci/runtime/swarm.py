@@ -22,15 +22,13 @@ the group after the children's orderly SIGTERM. The group also keeps Ctrl-C at t
 terminal to the supervisor, which then stops the children in order (the nodes
 before the channel service and the router), rather than to every process at once.
 
-Before any node, a child of its own compiles DEBT's kernels (or, with numba's cache
-warm, loads them in under a second), at a lower priority: on a fresh install the
-nodes would otherwise each compile them at once on the same cores (six did for 105 s
-before the first status). The nodes start once that child holds the compile lock
-(:mod:`umci.codecs.compiled`), so none of them can compile: each runs its stack and
-sends statuses at once, and loads the kernels, then sends images, when the compile is
-done (a cold compile is longer than a TWINBOT ROV's first status takes). The router
-and the other children, which do not use the coder, start with the child. The
-terminal says so and counts the kernels done.
+First, a child of its own compiles DEBT's kernels (or, with numba's cache warm,
+loads them in under a second), at a lower priority. The nodes start with the other
+children and are told never to compile them (``--wait-for-coder``): on a fresh
+install six nodes used to compile at once on the same cores (105 s before the first
+status). Each node runs its stack and sends statuses at once, and loads the kernels,
+then sends images, when the child is done (a cold compile takes longer than a
+TWINBOT ROV's first status). The terminal says so and counts the kernels done.
 
 The router starts first and alone: a swarm whose router cannot listen (the port of
 another swarm) stops with one line before any other child could join that other
@@ -116,8 +114,6 @@ class Child:
     restarts: int = 0
     backoff_s: float = FIRST_BACKOFF_S
     due: float = 0.0
-    #: It loads DEBT's kernels (a node): started once they are compiled.
-    needs_codec: bool = False
 
 
 def _deal(names: list[str], hands: int) -> list[list[str]]:
@@ -134,8 +130,6 @@ class _Progress:
     indexes: list[str] | None = None
     since: float = 0.0
     shown: int = -1
-    #: The child has said all it will (its stdout closed).
-    ended: bool = False
 
 
 @dataclass
@@ -221,8 +215,9 @@ class Swarm:
                 self.children.append(
                     Child(kind, [*umci, "pack", *common, *members], log_dir / f"{kind}.log")
                 )
-        # A restarted ROV node resumes its order sequence from the state directory.
-        state = ["--state-dir", str(log_dir / "state")]
+        # A restarted ROV node resumes its order sequence from the state directory; the
+        # nodes never compile the image coder (the warm-up child does, see start).
+        state = ["--state-dir", str(log_dir / "state"), "--wait-for-coder"]
         if pack:
             for i, names in enumerate(_deal([n.name for n in scenario.nodes], pack), 1):
                 members = [arg for name in names for arg in ("--node", name)]
@@ -231,7 +226,6 @@ class Swarm:
                         f"nodes {i}",
                         [*umci, "pack", *common, *members, *state],
                         log_dir / f"nodes-{i}.log",
-                        needs_codec=True,
                     )
                 )
         else:
@@ -241,7 +235,6 @@ class Swarm:
                         f"node {node.name}",
                         [*umci, "node", *common, "--name", node.name, *state],
                         log_dir / f"node-{node.name}.log",
-                        needs_codec=True,
                     )
                 )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
@@ -275,18 +268,16 @@ class Swarm:
 
     # --- processes ---------------------------------------------------------------------
 
-    def start(
-        self, say: Callable[[str], None] = lambda line: None, stop: threading.Event | None = None
-    ) -> bool:
-        """Start every child: the router first and alone, the others once it listens,
-        the nodes once DEBT's warm-up child has the compile lock (:meth:`warm_up`, begun
-        with the router). False when ``stop`` was set before the nodes started.
+    def start(self, say: Callable[[str], None] = lambda line: None) -> None:
+        """Start every child: DEBT's warm-up child and the router first, the router
+        alone until it listens, then the others.
 
-        The nodes then run while a cold cache compiles: they never compile (the lock
-        is held), they answer with statuses, and each loads the kernels and sends
-        images once the compile is done, followed in the background (``say`` hears its
-        progress). Raises :class:`UmciError` (one line) when the router cannot listen,
-        with no other child started and the router stopped.
+        The nodes are told to wait for the coder (``--wait-for-coder``), never to
+        compile it: each runs its stack and sends statuses at once, and loads the
+        kernels, then sends images, once the warm-up child has compiled or loaded them,
+        which is followed in the background (``say`` hears its progress). Raises
+        :class:`UmciError` (one line) when the router cannot listen, with no other child
+        started and the router stopped.
         """
         self.log_dir.mkdir(parents=True, exist_ok=True)
         check_endpoint_free(self.endpoint)
@@ -294,16 +285,10 @@ class Swarm:
         self._begin_warm_up()
         self.started = time.monotonic()
         self._start_router(router)
+        threading.Thread(target=self._follow_warm_up, args=(say,), daemon=True).start()
         for child in others:
-            if not child.needs_codec:
-                self._spawn(child)
-        if not self.warm_up(say, stop, until_locked=True):
-            return False
-        for child in others:
-            if child.needs_codec:
-                self._spawn(child)
+            self._spawn(child)
         self.listen()
-        return True
 
     def _begin_warm_up(self) -> None:
         """Start the child that compiles (or loads) DEBT's kernels; its log: compile.log."""
@@ -323,66 +308,24 @@ class Swarm:
             target=_read_events, args=(self._warming, self._warm_events), daemon=True
         ).start()
 
-    def warm_up(
-        self,
-        say: Callable[[str], None] = lambda line: None,
-        stop: threading.Event | None = None,
-        *,
-        until_locked: bool = False,
-    ) -> bool:
-        """Wait for DEBT's kernels to be compiled or loaded (in a child, begun now unless
-        :meth:`start` began it), telling ``say`` when they compile (with the kernels done
-        so far) or wait for another process's compile. False when ``stop`` was set
-        first (the child is killed); raises :class:`UmciError` when it fails.
-
-        ``until_locked``: return as soon as the child has the lock (or waits for the
-        process that has it), and follow the rest in a thread, which says a failure
-        rather than raise it (the nodes would then compile, one at a time)."""
-        if self._warming is None:
-            self._begin_warm_up()
-        progress = _Progress()
-        if not self._watch_warm_up(say, stop, progress, until_locked):
-            return False
-        if progress.ended or not until_locked:
+    def _follow_warm_up(self, say: Callable[[str], None]) -> None:
+        """Say what the warm-up child says until it ends, and how it went."""
+        self._watch_warm_up(say, _Progress())
+        try:
             self._warm_up_done(say)
-            return True
+        except UmciError as exc:
+            say(f"{exc}: no node can send images")
 
-        def follow() -> None:
-            self._watch_warm_up(say, None, progress, until_locked=False)
-            try:
-                self._warm_up_done(say)
-            except UmciError as exc:
-                say(f"{exc}: each node will compile it in turn")
-
-        threading.Thread(target=follow, name="warm-up", daemon=True).start()
-        return True
-
-    def _watch_warm_up(
-        self,
-        say: Callable[[str], None],
-        stop: threading.Event | None,
-        progress: _Progress,
-        until_locked: bool,
-    ) -> bool:
-        """Say what the warm-up child says, until it ends (or, ``until_locked``, until
-        its first phase); False when ``stop`` was set first (the child is killed)."""
+    def _watch_warm_up(self, say: Callable[[str], None], progress: _Progress) -> None:
+        """Say what the warm-up child says (and how far a cold compile is) until it ends."""
         path = self.log_dir / "compile.log"
         while True:
-            proc = self._warming
-            if proc is None:  # stopped meanwhile
-                return False
-            if stop is not None and stop.is_set():
-                proc.kill()
-                proc.wait()
-                self._warming = None
-                return False
             try:
                 event = self._warm_events.get(timeout=PROGRESS_INTERVAL_S)
             except queue.Empty:
                 event = {}
             if event is None:
-                progress.ended = True
-                return True
+                return
             phase = event.get("phase")
             if phase == "waiting":
                 say(f"waiting for another process compiling the image coder (see {path})")
@@ -392,7 +335,7 @@ class Swarm:
                 progress.shown = 0
                 say(
                     f"compiling the image coder, first run only: ~{event.get('estimate_s')} s "
-                    f"({len(progress.indexes)} kernels); the nodes start meanwhile and send "
+                    f"({len(progress.indexes)} kernels); the nodes run meanwhile and send "
                     "images once it is done"
                 )
             elif phase == "done":
@@ -406,8 +349,6 @@ class Swarm:
                         f"compiling the image coder: {done}/{len(progress.indexes)} "
                         f"kernels, {elapsed:.0f} s"
                     )
-            if until_locked and phase is not None:
-                return True
 
     def _warm_up_done(self, say: Callable[[str], None]) -> None:
         """The warm-up child has said all: reap it, say how it went, raise if it failed."""

@@ -121,8 +121,10 @@ class OperatorAgent:
         than after the overdue time."""
         if self.poller is None:
             return  # the fixed cycle polls every ROV every few cycles anyway
-        for name in self._below.get(node, []):
-            log.info("%s is back: polling %s now", node, name)
+        below = self._below.get(node, [])
+        if below:
+            log.info("%s is up: polling %s now", node, ", ".join(below))
+        for name in below:
             self.poller.resend(name)
 
     # --- what the sessions report -------------------------------------------------------

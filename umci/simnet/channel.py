@@ -167,8 +167,9 @@ class Channel:
             start = max(start, self._medium_quiet)
         size = sum(map(len, frames))
         end = start + self.airtime(size)
+        origin = self.position(sender)
         if self.model.own_mac:
-            farthest = max(self.position(sender).distance_to(self.position(n)) for n in self.nodes)
+            farthest = max(origin.distance_to(self.position(n)) for n in self.nodes)
             self._medium_quiet = end + self.model.propagation_ms_per_m * farthest / 1000
         modem.busy_until = end
         modem.tx.append((start, end))
@@ -182,7 +183,7 @@ class Channel:
                         "frames": len(frames), "bytes": size + self.terminator_bytes})  # fmt: skip
         for receiver in self.nodes:
             if receiver != sender:
-                self._propagate(sender, receiver, frames, requested, start, end)
+                self._propagate(sender, origin, receiver, frames, requested, start, end)
         self.scheduler.at(end, lambda: self._tx_done(sender))
 
     def _lost(self, sender: str, receiver: str, cause: LossCause, count_sent: bool = False) -> None:
@@ -196,16 +197,18 @@ class Channel:
     def _propagate(
         self,
         sender: str,
+        origin: Position,
         receiver: str,
         frames: tuple[bytes, ...],
         requested: float,
         start: float,
         end: float,
     ) -> None:
+        """Carry a transmission from ``sender`` (at ``origin``) to ``receiver``."""
         direction = self.stats[f"{sender}->{receiver}"]
         direction.frames_sent += len(frames)
         direction.tx_starts.append(start)
-        distance = self.position(sender).distance_to(self.position(receiver))
+        distance = origin.distance_to(self.position(receiver))
         if not self.model.min_range_m <= distance <= self.model.effective_max_range_m:
             for _ in frames:
                 self._lost(sender, receiver, LossCause.RANGE)

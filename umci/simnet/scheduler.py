@@ -22,33 +22,24 @@ import heapq
 import itertools
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 from umci.stack.clock import Faults
 
 log = logging.getLogger(__name__)
 
 
-@dataclass(order=True)
-class _Entry:
-    time: float
-    seq: int
-    action: Callable[[], None] = field(compare=False)
-    cancelled: bool = field(default=False, compare=False)
-
-
 class Timer:
     """A scheduled callback that can be cancelled before it runs."""
 
-    def __init__(self, entry: _Entry):
-        self._entry = entry
+    __slots__ = ("action", "cancelled", "time")
 
-    @property
-    def time(self) -> float:
-        return self._entry.time
+    def __init__(self, time: float, action: Callable[[], None]):
+        self.time = time
+        self.action = action
+        self.cancelled = False
 
     def cancel(self) -> None:
-        self._entry.cancelled = True
+        self.cancelled = True
 
 
 class Scheduler:
@@ -58,15 +49,18 @@ class Scheduler:
         self.now = start
         self.strict = strict
         self.faults = Faults(log)
-        self._heap: list[_Entry] = []
+        # (time, sequence number, timer): tuples compare in C, and the sequence number,
+        # unique, keeps events of one time in the order they were scheduled and stops
+        # the comparison before it reaches the timer. The heap is the hot loop of a run.
+        self._heap: list[tuple[float, int, Timer]] = []
         self._seq = itertools.count()
         self.events_run = 0
 
     def at(self, time: float, action: Callable[[], None]) -> Timer:
         """Run ``action`` at virtual ``time`` (not before now)."""
-        entry = _Entry(max(time, self.now), next(self._seq), action)
-        heapq.heappush(self._heap, entry)
-        return Timer(entry)
+        timer = Timer(max(time, self.now), action)
+        heapq.heappush(self._heap, (timer.time, next(self._seq), timer))
+        return timer
 
     def after(self, delay: float, action: Callable[[], None]) -> Timer:
         """Run ``action`` ``delay`` seconds from now."""
@@ -83,14 +77,14 @@ class Scheduler:
     def run(self, until: float) -> None:
         """Run every event up to and including ``until``; the clock ends at ``until``."""
         heap = self._heap
-        while heap and heap[0].time <= until:
-            entry = heapq.heappop(heap)
-            if entry.cancelled:
+        while heap and heap[0][0] <= until:
+            timer = heapq.heappop(heap)[2]
+            if timer.cancelled:
                 continue
-            self.now = entry.time
+            self.now = timer.time
             self.events_run += 1
             try:
-                entry.action()
+                timer.action()
             except Exception as exc:
                 if self.strict:
                     raise  # counted already if a driver reported it

@@ -81,6 +81,8 @@ class SwarmWorld:
             for node in scenario.nodes
         }
         self.rovs = {rov.name: self._make_rov(rov.name) for rov in scenario.rovs}
+        #: Where the nodes that do not move are (the channel asks for every frame).
+        self._fixed = {n.name: node_position(n) for n in scenario.nodes if n.name not in self.rovs}
         self.recorder = Recorder(self.rovs, self.log)
         self.bounds = {r.name: self.plan.status_bound_s(r.name) for r in scenario.rovs}
         self.typical = {r.name: self.plan.typical_interval_s(r.name) for r in scenario.rovs}
@@ -155,7 +157,7 @@ class SwarmWorld:
 
     def position(self, name: str) -> Position:
         rov = self.rovs.get(name)
-        return rov.vehicle.position if rov is not None else node_position(self.scenario.node(name))
+        return rov.vehicle.position if rov is not None else self._fixed[name]
 
     def log(self, event: dict[str, Any]) -> None:
         if self.options.trace is not None:

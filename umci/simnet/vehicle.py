@@ -19,6 +19,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 from umci.stack.orders import Move
 from umci.stack.recovery import Position
@@ -61,9 +62,9 @@ class Axis:
         speed = (-b + math.sqrt(b * b + 4 * a * f)) / (2 * a) if a else f / b
         return math.copysign(speed, force)
 
-    @property
+    @cached_property
     def top_speed(self) -> float:
-        """The steady speed at full thrust."""
+        """The steady speed at full thrust (cached: the holds ask it every step)."""
         return self.speed_under(self.max_thrust)
 
     def thrust_for(self, speed: float) -> float:
@@ -101,9 +102,9 @@ class VehicleParams:
     velocity_loop_s: float = 0.25
     integrator_s: float = 2.0
 
-    @property
+    @cached_property
     def axes(self) -> tuple[Axis, Axis, Axis, Axis]:
-        """Surge, sway, heave, yaw."""
+        """Surge, sway, heave, yaw (cached: every step walks them)."""
         return (self.surge, self.sway, self.heave, self.yaw)
 
     @property
@@ -183,6 +184,7 @@ class Vehicle:
         self.params = params or VehicleParams()
         self.north, self.east, self.down = position.north_m, position.east_m, position.down_m
         self.yaw = math.radians(yaw_deg) % (2 * math.pi)
+        self._position: Position | None = None
         self.v = [0.0, 0.0, 0.0, 0.0]  # surge, sway, heave (m/s, heave down), yaw rate (rad/s)
         self.effort = Effort()
         self.hold = hold
@@ -193,8 +195,41 @@ class Vehicle:
         self._latch = _Latch()
 
     @property
+    def effort(self) -> Effort:
+        """The pilot's sticks."""
+        return self._effort
+
+    @effort.setter
+    def effort(self, effort: Effort) -> None:
+        self._effort = effort
+        # The thrust the sticks ask of each axis (that share of its top speed), worked
+        # out when they change: the model steps far more often than the pilot moves.
+        self._stick_thrust = tuple(
+            axis.thrust_for(k * axis.top_speed)
+            for axis, k in zip(self.params.axes, effort.as_tuple(), strict=True)
+        )
+
+    @property
+    def hold(self) -> Hold:
+        """What the autopilot holds."""
+        return self._hold
+
+    @hold.setter
+    def hold(self, hold: Hold) -> None:
+        self._hold = hold
+        # Kept as booleans: a Flag membership test is an enum call, and every step asks.
+        self._holds_position = Hold.POSITION in hold
+        self._holds_depth = Hold.DEPTH in hold
+        self._holds_heading = Hold.HEADING in hold
+
+    @property
     def position(self) -> Position:
-        return Position(self.north, self.east, self.down)
+        """Where it is: the same object while it stays there (the channel asks for every
+        frame it carries, the simulator at every step, and a ROV at rest stays put)."""
+        here, where = (self.north, self.east, self.down), self._position
+        if where is None or (where.north_m, where.east_m, where.down_m) != here:
+            where = self._position = Position(*here)
+        return where
 
     @property
     def heading_deg(self) -> int:
@@ -261,13 +296,10 @@ class Vehicle:
 
     def _thrust(self, dt: float) -> list[float]:
         """The thrust of each axis: the pilot's, or the holds' and the position controller's."""
-        p, e, latch = self.params, self.effort, self._latch
-        axes = p.axes
-        thrust = [
-            axis.thrust_for(k * axis.top_speed) for axis, k in zip(axes, e.as_tuple(), strict=True)
-        ]
+        e, latch = self.effort, self._latch
+        thrust = list(self._stick_thrust)
         target = self.target
-        holding_spot = Hold.POSITION in self.hold and e.surge == 0 and e.sway == 0
+        holding_spot = self._holds_position and e.surge == 0 and e.sway == 0
         if target is not None or holding_spot:
             if target is None:
                 if latch.north_east is None:
@@ -278,11 +310,11 @@ class Vehicle:
             surge, sway = self._toward(north, east)
             thrust[SURGE] = self._track(SURGE, surge)
             thrust[SWAY] = self._track(SWAY, sway)
-        elif Hold.POSITION in self.hold:
+        elif self._holds_position:
             latch.north_east = None
-        if target is not None or Hold.DEPTH in self.hold:
+        if target is not None or self._holds_depth:
             thrust[HEAVE] = self._heave(dt, None if target is None else target.down_m)
-        if target is not None or Hold.HEADING in self.hold:
+        if target is not None or self._holds_heading:
             thrust[YAW] = self._yaw(None if target is None else self.target_yaw)
         return thrust
 
@@ -337,4 +369,10 @@ class Vehicle:
 
 
 def _clamp(value: float, limit: float) -> float:
-    return max(-limit, min(limit, value))
+    """``value`` within -limit..limit, NaN to ``limit`` as ``max(-limit, min(limit, value))``
+    would give; comparisons rather than ``min``/``max``, called a million times an hour."""
+    if value < -limit:
+        return -limit
+    if value <= limit:
+        return value
+    return limit

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 from umci.errors import DecodeError, EncodeError
 
@@ -25,6 +26,9 @@ class Field:
     read (the original leaves them unspecified, so a reader must not rely on them).
     ``lo``/``hi`` default to the full range of the width. ``little_endian`` is for
     byte-aligned 16-bit integers, which the original writes in x86 order.
+
+    What follows from these (``reserved``, ``bounds``) is cached: every PDU packed or
+    unpacked asks it of every field.
     """
 
     name: str
@@ -34,11 +38,11 @@ class Field:
     hi: int | None = None
     little_endian: bool = False
 
-    @property
+    @cached_property
     def reserved(self) -> bool:
         return self.name.startswith("_")
 
-    @property
+    @cached_property
     def bounds(self) -> tuple[int, int]:
         """The smallest and largest value the field may carry."""
         if self.signed:

@@ -45,24 +45,27 @@ class Framing(str, enum.Enum):
 
 @dataclass(frozen=True)
 class FrameFormat:
-    """A framing's preamble, whether addresses follow it, and what its CRC covers."""
+    """A framing's preamble, whether addresses follow it, and what its CRC covers.
+
+    The sizes derived from them are cached: every frame sent or parsed asks them.
+    """
 
     preamble: bytes
     has_addresses: bool
     #: index of the first byte the CRC covers
     crc_from: int
 
-    @property
+    @functools.cached_property
     def length_index(self) -> int:
         """Index of the length byte."""
         return len(self.preamble) + self.has_addresses
 
-    @property
+    @functools.cached_property
     def header_size(self) -> int:
         """Bytes before the payload."""
         return self.length_index + 1
 
-    @property
+    @functools.cached_property
     def overhead(self) -> int:
         """Bytes a frame adds to its payload."""
         return self.header_size + CRC_SIZE
@@ -90,7 +93,13 @@ class Frame:
 
 def frame_format(framing: Framing | str) -> FrameFormat:
     """The layout of ``framing``."""
-    return FORMATS[Framing(framing)]
+    return FORMATS[_framing(framing)]
+
+
+def _framing(framing: Framing | str) -> Framing:
+    """``framing`` as the enum, skipping the enum's lookup when it already is one (the
+    stack passes the enum, for every frame)."""
+    return framing if isinstance(framing, Framing) else Framing(framing)
 
 
 def _check_address(name: str, value: int | None) -> int:
@@ -103,7 +112,7 @@ def _check_address(name: str, value: int | None) -> int:
 
 def encode_frame(frame: Frame, framing: Framing | str = Framing.UMCI) -> bytes:
     """The bytes of ``frame`` in ``framing``."""
-    framing = Framing(framing)
+    framing = _framing(framing)
     fmt = FORMATS[framing]
     payload = bytes(frame.payload)
     if len(payload) > MAX_PAYLOAD:
@@ -126,7 +135,7 @@ def inspect_frame(data: bytes, framing: Framing | str = Framing.UMCI) -> tuple[F
     For tools that show what arrived; the protocol uses :func:`decode_frame`.
     Anything but the CRC that is wrong (preamble, length) raises DecodeError.
     """
-    framing = Framing(framing)
+    framing = _framing(framing)
     fmt = FORMATS[framing]
     data = bytes(data)
     if len(data) < fmt.overhead:
@@ -150,7 +159,13 @@ def inspect_frame(data: bytes, framing: Framing | str = Framing.UMCI) -> tuple[F
             field="length",
             offset=fmt.length_index,
         )
-    payload = data[fmt.header_size : fmt.header_size + length]
+    return _parse(data, fmt)
+
+
+def _parse(data: bytes, fmt: FrameFormat) -> tuple[Frame, bool]:
+    """The frame in ``data`` and whether its CRC matches, the preamble and the length
+    already checked (by :func:`inspect_frame`, or by :func:`split_packet`'s scan)."""
+    payload = data[fmt.header_size : len(data) - CRC_SIZE]
     crc_ok = crc16_ok(data[fmt.crc_from :])
     if not fmt.has_addresses:
         return Frame(payload), crc_ok
@@ -188,7 +203,7 @@ def repair_single_bit(data: bytes, framing: Framing | str = Framing.UMCI) -> byt
     miscorrected with probability about (bits / 65536), which the image CRC and the
     status's bounds checks backstop. The default profile uses it; the paper's did not.
     """
-    fmt = FORMATS[Framing(framing)]
+    fmt = FORMATS[_framing(framing)]
     data = bytes(data)
     if len(data) < fmt.overhead:
         return None
@@ -225,7 +240,7 @@ def split_packet(
     next preamble and accepts only frames whose CRC matches as they are, since a
     single-bit syndrome matches a random false start one time in a hundred.
     """
-    fmt = FORMATS[Framing(framing)]
+    fmt = FORMATS[_framing(framing)]
     data = bytes(data)
     frames: list[Frame] = []
     repaired = 0
@@ -235,7 +250,7 @@ def split_packet(
         candidate = data[pos : pos + size]
         whole = len(candidate) == size
         if whole and candidate.startswith(fmt.preamble):
-            frame, crc_ok = inspect_frame(candidate, framing)
+            frame, crc_ok = _parse(candidate, fmt)
             if crc_ok:
                 frames.append(frame)
                 pos, due = pos + size, True

@@ -55,8 +55,12 @@ class FlowQueues:
         return replaced
 
     def has(self, flows: Container[int] | None = None) -> bool:
-        """Whether a frame of one of ``flows`` (None: any) is waiting."""
-        return any(q and (flows is None or f in flows) for f, q in self._flows.items())
+        """Whether a frame of one of ``flows`` (None: any) is waiting (a loop, not
+        ``any()`` over a generator: every poll asks it of every slave)."""
+        for flow, queue in self._flows.items():
+            if queue and (flows is None or flow in flows):
+                return True
+        return False
 
     def pop(self, flows: Container[int] | None = None) -> bytes | None:
         """The next frame of the first flow in turn among ``flows`` (None: any)."""

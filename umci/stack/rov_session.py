@@ -168,18 +168,29 @@ class RovSession:
         armed: bool = False,
         mode: NavMode = NavMode.MANUAL,
     ) -> None:
-        """The vehicle's latest state: goes into the status, and into the breadcrumbs."""
-        self.status = replace(
-            self.status,
-            x_m=position.north_m,
-            y_m=position.east_m,
-            z_m=position.down_m,
-            heading_deg=heading_deg,
-            roll_deg=roll_deg,
-            pitch_deg=pitch_deg,
-            armed=armed,
-            mode=mode,
+        """The vehicle's latest state: goes into the status, and into the breadcrumbs.
+
+        The status is rebuilt only when the state changed: a ROV at rest reports the same
+        figures at every step, and a simulated swarm updates ten times a second per ROV.
+        """
+        s = self.status
+        unchanged = (
+            (s.x_m, s.y_m, s.z_m) == (position.north_m, position.east_m, position.down_m)
+            and (s.heading_deg, s.roll_deg, s.pitch_deg) == (heading_deg, roll_deg, pitch_deg)
+            and (s.armed, s.mode) == (armed, mode)
         )
+        if not unchanged:
+            self.status = replace(
+                s,
+                x_m=position.north_m,
+                y_m=position.east_m,
+                z_m=position.down_m,
+                heading_deg=heading_deg,
+                roll_deg=roll_deg,
+                pitch_deg=pitch_deg,
+                armed=armed,
+                mode=mode,
+            )
         target = self.recovery.update(now, position)
         if self.recovery.state is LinkState.LOST:
             self._events.append(Backtrack(target))

@@ -314,7 +314,8 @@ class Swarm:
         try:
             self._warm_up_done(say)
         except UmciError as exc:
-            say(f"{exc}: no node can send images")
+            if self.stopped is None:  # not killed by the swarm's own stop
+                say(f"{exc}: no node can send images")
 
     def _watch_warm_up(self, say: Callable[[str], None], progress: _Progress) -> None:
         """Say what the warm-up child says (and how far a cold compile is) until it ends."""

@@ -275,25 +275,30 @@ def test_the_swarm_drops_garbage_on_the_keys_it_reads(zenoh_router: str, tmp_pat
     client = zenoh.open(zenoh_config("client", connect=zenoh_router))
     try:
         time.sleep(0.5)  # the swarm's subscribers reach the router
+        # Blocking, not Zenoh's default of dropping when the queue is full: the 2 MiB
+        # sample fills it, and on a loaded machine the samples after it were lost.
+        block = zenoh.CongestionControl.BLOCK
         for key, payload in garbage:
-            client.put(key, payload)
-        client.put(status, messages.pack({"x_m": 1.5, "y_m": -2.0, "z_m": 3.0}))
-        client.put(state, messages.pack({"state": "up"}))
+            client.put(key, payload, congestion_control=block)
+        good = messages.pack({"x_m": 1.5, "y_m": -2.0, "z_m": 3.0})
+        client.put(status, good, congestion_control=block)
+        client.put(state, messages.pack({"state": "up"}), congestion_control=block)
         # Each key has its own subscriber, so wait for every outcome, not just the last put's.
-        wait_for(
+        everything = wait_for(
             lambda: (
                 swarm.rows()[0]["position"]
                 and swarm.rows()[0]["images"]
                 and swarm.plugins
                 and sum(swarm.refused.counts().values()) == 6
             ),
-            timeout=10,
+            timeout=20,
         )
     finally:
         client.close()
         assert swarm._session is not None
         swarm._session.close()
     (row,) = swarm.rows()
+    assert everything, (row, swarm.refused.counts())
     # Two statuses decoded as maps (the one with a string position, and the good one);
     # the position is the good one's.
     assert row["statuses"] == 2

@@ -22,6 +22,14 @@ from umci.runtime.swarm import Swarm
 TWINBOT = config.load_packaged("twinbot")
 
 
+def test_pack_processes_needs_pack_and_a_positive_count() -> None:
+    for args in (["--pack-processes", "2"], ["--pack", "--pack-processes", "0"]):
+        result = run_umci("swarm", *args, "--duration", "1")
+        assert result.returncode == 2, result.stderr
+        assert "--pack-processes" in result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
 @pytest.mark.parametrize(
     ("args", "says"),
     [
@@ -68,7 +76,8 @@ def test_a_packed_swarm_has_a_process_per_kind_and_the_nodes_dealt_among_n(
 def test_a_packed_twinbot_swarm_carries_every_rovs_statuses_and_images(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     result = subprocess.run(
-        [sys.executable, "-m", "umci", "swarm", "--pack", "2", "--duration", "80", "--json",
+        [sys.executable, "-m", "umci", "swarm", "--pack", "--pack-processes", "2",
+         "--duration", "80", "--json",
          "--listen", endpoint, "--logs", str(tmp_path)],
         capture_output=True, text=True, cwd=ROOT, timeout=200,
     )  # fmt: skip

@@ -456,14 +456,16 @@ def register_swarm(subparsers: Any) -> None:
     )
     swarm.add_argument(
         "--pack",
-        type=int,
-        nargs="?",
-        const=os.cpu_count() or 1,
-        default=0,
-        metavar="N",
+        action="store_true",
         help="simulation on one computer: run every simulated modem in one process, every "
-        "simulated vehicle in one and the nodes in N (default: one per core) with umci "
-        "pack, rather than a process each; a large fleet then fits a laptop's memory",
+        "simulated vehicle in one and the nodes in a few (--pack-processes) with umci pack, "
+        "rather than a process each; a large fleet then fits a laptop's memory",
+    )
+    swarm.add_argument(
+        "--pack-processes",
+        type=int,
+        metavar="N",
+        help="with --pack, how many processes the nodes are dealt into (default: one per core)",
     )
     swarm.set_defaults(func=run_swarm)
 
@@ -477,10 +479,11 @@ def run_swarm(args: argparse.Namespace) -> int:
     from umci.runtime.swarm import Swarm, process_started
 
     command_started = process_started()
-    if args.pack < 0:
+    if args.pack_processes is not None and (not args.pack or args.pack_processes < 1):
         from umci.errors import UmciError
 
-        raise UmciError(f"--pack {args.pack}: expected a number of node processes, 1 or more")
+        raise UmciError(f"--pack-processes {args.pack_processes}: expected 1 or more, with --pack")
+    packs = (args.pack_processes or os.cpu_count() or 1) if args.pack else 0
     logs = args.logs or Path(tempfile.mkdtemp(prefix="umci-swarm-"))
     logs.mkdir(parents=True, exist_ok=True)
     path = args.scenario
@@ -497,7 +500,7 @@ def run_swarm(args: argparse.Namespace) -> int:
         args.listen,
         logs,
         emulated=args.modems == "emulated",
-        pack=args.pack,
+        pack=packs,
         command_started=command_started,
     )
 

@@ -17,6 +17,8 @@ def test_every_key_builds_and_parses_back() -> None:
         (keys.rov_status("twinbot", 3), keys.KeyKind.ROV_STATUS),
         (keys.rov_image("twinbot", 14), keys.KeyKind.ROV_IMAGE),
         (keys.rov_cmd("twinbot", 1, keys.Command.GOTO), keys.KeyKind.ROV_CMD),
+        (keys.rov_orders("twinbot", 2), keys.KeyKind.ROV_ORDERS),
+        (keys.rov_events("twinbot", 5), keys.KeyKind.ROV_EVENTS),
         (keys.simnet_events("twinbot"), keys.KeyKind.SIMNET_EVENTS),
         (keys.simnet_stats("twinbot"), keys.KeyKind.SIMNET_STATS),
         (keys.simnet_air("twinbot", "rf1", "iv1"), keys.KeyKind.SIMNET_FRAME),

@@ -11,13 +11,16 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from tests.conftest import free_port
 from tests.helpers import ROOT, run_umci
-from umci import config
+from umci import config, keys
+from umci.runtime import messages
 from umci.runtime.swarm import Swarm
+from umci.runtime.zsession import open_session
 
 TWINBOT = config.load_packaged("twinbot")
 
@@ -75,14 +78,38 @@ def test_a_packed_swarm_has_a_process_per_kind_and_the_nodes_dealt_among_n(
 @pytest.mark.realtime
 def test_a_packed_twinbot_swarm_carries_every_rovs_statuses_and_images(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    result = subprocess.run(
+    swarm = subprocess.Popen(
         [sys.executable, "-m", "umci", "swarm", "--pack", "--pack-processes", "2",
          "--duration", "80", "--json",
          "--listen", endpoint, "--logs", str(tmp_path)],
-        capture_output=True, text=True, cwd=ROOT, timeout=200,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    report = json.loads(result.stdout)
+    # The operator's events: a ROV node that comes up after the operator watches the
+    # tokens is said up, with the ROVs its start cut off (itself and those below it).
+    events: list[dict[str, Any]] = []
+    session = open_session(connect=[endpoint])  # waits for the swarm's router
+    subscriber = session.declare_subscriber(
+        f"{keys.swarm_prefix('twinbot')}/rov/*/events",
+        lambda sample: events.append(messages.unpack(sample.payload.to_bytes())),
+    )
+    try:
+        out, err = swarm.communicate(timeout=200)
+    finally:
+        subscriber.undeclare()
+        session.close()
+    assert swarm.returncode == 0, err
+    report = json.loads(out)
+    up = [e for e in events if e["event"] == "node_up"]
+    assert up, events
+    below = {
+        "relay": ["relay", "iv1", "iv2", "inspector", "scout"],
+        "iv1": ["iv1", "iv2"],
+        "iv2": ["iv2"],
+        "inspector": ["inspector", "scout"],
+        "scout": ["scout"],
+    }
+    for event in up:
+        assert event["cuts_off"] == below[event["node"]], event
     assert report["restarts"] == {}
     for name, rov in report["rovs"].items():
         assert rov["first_status_s"] is not None, name

@@ -222,7 +222,8 @@ def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processe
             "--connect", procs.endpoint,
         )  # fmt: skip
     status_key, image_key = keys.rov_status("merbots", 1), keys.rov_image("merbots", 1)
-    watch = Listener(procs.endpoint, status_key, image_key)
+    orders_key, events_key = keys.rov_orders("merbots", 1), keys.rov_events("merbots", 1)
+    watch = Listener(procs.endpoint, status_key, image_key, orders_key, events_key)
     try:
         # Statuses and images of the ROV reach the operator's client keys.
         assert wait_for(lambda: len(watch.got[status_key]) >= 3, timeout=60)
@@ -231,6 +232,8 @@ def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processe
         # The simulated BlueROV starts disarmed in MANUAL, as ArduSub does.
         assert status["mode"] == "manual"
         assert status["armed"] is False
+        # What a client judges the status's age by: the plan's figures for this ROV.
+        assert 0 < status["interval_typical_s"] < status["interval_bound_s"]
         assert wait_for(lambda: len(watch.got[image_key]) >= 1, timeout=30)
         image = watch.last_state(image_key)
         assert image is not None
@@ -260,6 +263,29 @@ def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processe
 
         assert wait_for(done, timeout=60)
         assert (watch.last_state(status_key) or {})["x_m"] == pytest.approx(3.0, abs=0.5)
+        # The GoTo's life on the orders key, with its fields.
+        updates = [messages.unpack(raw) for _, raw in watch.got[orders_key]]
+        goto = [u for u in updates if u["ticket"] == ticket]
+        assert goto[0]["state"] == "queued"
+        assert {"sent", "accepted", "done"} <= {u["state"] for u in goto}
+        assert goto[-1]["state"] == "done"
+        assert goto[0]["order"] == {"type": "goto", "x_m": 3.0, "y_m": 0.0, "z_m": 1.0,
+                                    "heading_deg": 0}  # fmt: skip
+        # The ROV's node dies: the link is said lost once its bound has passed without
+        # a status, and restored by the first status of the node started again.
+        procs.stop("node-bluerov", signal.SIGKILL)
+
+        def events(kind: str) -> list[dict[str, Any]]:
+            got = [messages.unpack(raw) for _, raw in watch.got[events_key]]
+            return [e for e in got if e["event"] == kind]
+
+        assert wait_for(lambda: events("link_lost"), timeout=30)
+        (lost,) = events("link_lost")
+        assert lost["silent_s"] > lost["bound_s"] == status["interval_bound_s"]
+        procs.start("node-bluerov", "node", "--config", str(MERBOTS), "--name", "bluerov",
+                    "--connect", procs.endpoint)  # fmt: skip
+        assert wait_for(lambda: events("link_restored"), timeout=60)
+        assert events("link_restored")[0]["silent_s"] > lost["silent_s"]
     finally:
         watch.close()
 

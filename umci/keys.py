@@ -16,6 +16,8 @@ address in decimal)::
     umci/<swarm>/rov/<addr>/status          status received by the operator (msgpack)
     umci/<swarm>/rov/<addr>/image           latest image received by the operator (msgpack)
     umci/<swarm>/rov/<addr>/cmd/<command>   commands from clients to the operator agent
+    umci/<swarm>/rov/<addr>/orders          each change of state of an order (msgpack)
+    umci/<swarm>/rov/<addr>/events          link lost and restored, node up, image dropped (msgpack)
     umci/<swarm>/simnet/events              channel events of the simulated media (msgpack)
     umci/<swarm>/simnet/alive               liveliness token of the channel service
     umci/<swarm>/simnet/stats               queryable: traffic per link direction (msgpack)
@@ -79,6 +81,8 @@ class KeyKind(str, enum.Enum):
     ROV_STATUS = "rov_status"
     ROV_IMAGE = "rov_image"
     ROV_CMD = "rov_cmd"
+    ROV_ORDERS = "rov_orders"
+    ROV_EVENTS = "rov_events"
     SIMNET_EVENTS = "simnet_events"
     SIMNET_STATS = "simnet_stats"
     SIMNET_FRAME = "simnet_frame"
@@ -190,6 +194,16 @@ def rov_status(swarm: str, addr: int) -> str:
 def rov_image(swarm: str, addr: int) -> str:
     """Latest image of ROV ``addr`` as received by the operator."""
     return f"{swarm_prefix(swarm)}/rov/{_address(addr)}/image"
+
+
+def rov_orders(swarm: str, addr: int) -> str:
+    """Each change of state of an order to the ROV at ``addr``, as the operator saw it."""
+    return f"{swarm_prefix(swarm)}/rov/{_address(addr)}/orders"
+
+
+def rov_events(swarm: str, addr: int) -> str:
+    """What happened to the ROV at ``addr``'s link, node and images, as the operator saw it."""
+    return f"{swarm_prefix(swarm)}/rov/{_address(addr)}/events"
 
 
 def rov_cmd(swarm: str, addr: int, command: Command) -> str:
@@ -307,6 +321,10 @@ def _parse_rov(swarm: str, rest: list[str]) -> ParsedKey | None:
         return ParsedKey(KeyKind.ROV_STATUS, swarm, addr=addr)
     if tail == ["image"]:
         return ParsedKey(KeyKind.ROV_IMAGE, swarm, addr=addr)
+    if tail == ["orders"]:
+        return ParsedKey(KeyKind.ROV_ORDERS, swarm, addr=addr)
+    if tail == ["events"]:
+        return ParsedKey(KeyKind.ROV_EVENTS, swarm, addr=addr)
     if len(tail) == 2 and tail[0] == "cmd" and tail[1] in Command._value2member_map_:
         return ParsedKey(KeyKind.ROV_CMD, swarm, addr=addr, command=Command(tail[1]))
     return None

@@ -4,8 +4,15 @@ The sessions are self-clocked over the node stack on a multi-hop scenario
 (:class:`~umci.stack.poller.OperatorPoller`) and polled in turn on the fixed cycle of
 a one-link one (:class:`~umci.stack.cycle.OperatorCycle`), as in virtual time.
 
-Statuses go out on ``rov/<addr>/status``, images on ``rov/<addr>/image`` (newly
-contiguous prefixes, then the whole image, as DEBT bytes and a PNG rendering), and
+Statuses go out on ``rov/<addr>/status`` (with the ROV's typical status interval and
+its bound from the plan, so that a client can judge a status's age), images on
+``rov/<addr>/image`` (newly contiguous prefixes, then the whole image, as DEBT bytes
+and a PNG rendering), each change of an order's state on ``rov/<addr>/orders``, and
+what happened to the ROV's link, node and images on ``rov/<addr>/events``
+(``link_lost`` once no status came for the bound, ``link_restored`` with the next
+one, ``node_up`` when its node's liveliness token appears on a multi-hop scenario,
+whose masters watch them, ``recovered`` when a status says the ROV came back by its
+own recovery, ``image_dropped``).
 ``rov/<addr>/cmd/<command>`` queries are carried out (:mod:`umci.agents.commands`)
 and answered.
 
@@ -33,12 +40,14 @@ from umci import keys
 from umci.agents.commands import MAX_PAYLOAD_BYTES, CommandError, apply, parse_payload
 from umci.agents.image_worker import Image, ImageRenderer, largest_camera
 from umci.agents.node import NodeLinks
-from umci.frame_json import status_to_json
+from umci.frame_json import order_to_json, status_to_json
 from umci.runtime import messages
 from umci.runtime.untrusted import Handoff, Refusals
+from umci.stack.clock import Cancellable
 from umci.stack.cycle import OperatorCycle
 from umci.stack.operator_session import (
     ImageDelivered,
+    ImageDropped,
     ImageProgress,
     OperatorEvent,
     OperatorParams,
@@ -51,6 +60,9 @@ from umci.stack.poller import OperatorPoller
 from umci.stack.profile import Profile
 
 log = logging.getLogger(__name__)
+
+#: How often the agent looks for ROVs whose status is overdue (``link_lost``).
+LINK_WATCH_S = 1.0
 
 
 class OperatorAgent:
@@ -108,24 +120,61 @@ class OperatorAgent:
             for node in scenario.rovs
         }
         links.restarted = self._restarted
+        #: Per ROV, how often its status comes in the usual case and the longest the
+        #: MAC lets it take (:class:`~umci.stack.plan.Plan`), in seconds.
+        self.typical_s = {rov.name: plan.typical_interval_s(rov.name) for rov in scenario.rovs}
+        self.bound_s = {rov.name: plan.status_bound_s(rov.name) for rov in scenario.rovs}
+        #: When each ROV was last heard (its status), or the agent started.
+        self._heard: dict[str, float] = {}
+        self._lost: set[str] = set()
+        self._watch: Cancellable | None = None
 
     def start(self) -> None:
         self.driver.start()
+        self._heard = dict.fromkeys(self.sessions, self.clock.now)
+        self._watch = self.clock.after(LINK_WATCH_S, self._watch_links)
 
     def close(self) -> None:
+        if self._watch is not None:
+            self._watch.cancel()
         self._queryable.undeclare()
         self.images.close()
 
     def _restarted(self, node: str) -> None:
         """A node (re)started: what it held is gone, so poll its subtree at once rather
         than after the overdue time."""
+        below = self._below.get(node, [])
+        if node in self.address:
+            self._event(node, "node_up", node=node, cuts_off=below)
         if self.poller is None:
             return  # the fixed cycle polls every ROV every few cycles anyway
-        below = self._below.get(node, [])
         if below:
             log.info("%s is up: polling %s now", node, ", ".join(below))
         for name in below:
             self.poller.resend(name)
+
+    def _watch_links(self) -> None:
+        """Say ``link_lost`` for each ROV not heard for longer than its bound."""
+        now = self.clock.now
+        try:
+            for name, heard in self._heard.items():
+                silent = now - heard
+                if name not in self._lost and silent > self.bound_s[name]:
+                    self._lost.add(name)
+                    log.warning("%s: no status for %.1f s (bound %.1f s): link lost",
+                                name, silent, self.bound_s[name])  # fmt: skip
+                    self._event(name, "link_lost", silent_s=round(silent, 3),
+                                bound_s=round(self.bound_s[name], 3))  # fmt: skip
+        finally:
+            self._watch = self.clock.after(LINK_WATCH_S, self._watch_links)
+
+    def _event(self, name: str, kind: str, **fields: object) -> None:
+        """Publish one of the ROV's events (see the module)."""
+        self.session.put(
+            keys.rov_events(self.swarm, self.address[name]),
+            messages.pack({"event": kind, "t": self.clock.now, **fields}),
+            encoding=zenoh.Encoding(messages.MSGPACK),
+        )
 
     # --- what the sessions report -------------------------------------------------------
 
@@ -133,17 +182,7 @@ class OperatorAgent:
         addr = self.address[name]
         for event in events:
             if isinstance(event, StatusReceived):
-                status = {
-                    **status_to_json(event.status),
-                    "recovered": event.recovered,
-                    "t": event.time,
-                    "last_order": self._last_order.get(name),
-                }
-                self.session.put(
-                    keys.rov_status(self.swarm, addr),
-                    messages.pack(status),
-                    encoding=zenoh.Encoding(messages.MSGPACK),
-                )
+                self._status(name, addr, event)
             elif isinstance(event, OrderUpdate):
                 self._last_order[name] = {
                     "ticket": event.ticket,
@@ -151,12 +190,49 @@ class OperatorAgent:
                     "state": event.state.value,
                     "reason": event.reason,
                 }
+                update = {
+                    "ticket": event.ticket,
+                    "order": order_to_json(event.order),
+                    "state": event.state.value,
+                    "reason": event.reason,
+                    "t": event.time,
+                }
+                self.session.put(
+                    keys.rov_orders(self.swarm, addr),
+                    messages.pack(update),
+                    encoding=zenoh.Encoding(messages.MSGPACK),
+                )
                 log.info("%s: order %d (%s) %s %s", name, event.ticket,
                          event.order.TYPE.label, event.state.value, event.reason)  # fmt: skip
+            elif isinstance(event, ImageDropped):
+                self._event(name, "image_dropped", sequence=event.sequence, reason=event.reason)
             elif isinstance(event, ImageProgress | ImageDelivered):
                 data = event.prefix if isinstance(event, ImageProgress) else event.image
                 complete = isinstance(event, ImageDelivered)
                 self.images.submit(Image(addr, event.sequence, data, complete))
+
+    def _status(self, name: str, addr: int, event: StatusReceived) -> None:
+        status = {
+            **status_to_json(event.status),
+            "recovered": event.recovered,
+            "t": event.time,
+            "last_order": self._last_order.get(name),
+            "interval_typical_s": round(self.typical_s[name], 3),
+            "interval_bound_s": round(self.bound_s[name], 3),
+        }
+        self.session.put(
+            keys.rov_status(self.swarm, addr),
+            messages.pack(status),
+            encoding=zenoh.Encoding(messages.MSGPACK),
+        )
+        silent = event.time - self._heard.get(name, event.time)
+        self._heard[name] = event.time
+        if name in self._lost:
+            self._lost.discard(name)
+            log.info("%s: a status after %.1f s: link restored", name, silent)
+            self._event(name, "link_restored", silent_s=round(silent, 3))
+        if event.recovered:
+            self._event(name, "recovered")
 
     def _put_image(self, image: Image, png: bytes | None) -> None:
         """Publish ``image`` (from the loop or the renderer's thread: a Zenoh session is

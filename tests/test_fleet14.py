@@ -77,6 +77,18 @@ def test_every_rov_is_heard_and_sends_images(mission: dict[str, Any]) -> None:
         assert entry["accepted"] == entry["done"] >= 1, name
 
 
+def test_every_rov_is_first_heard_within_twelve_simulated_seconds(
+    mission: dict[str, Any],
+) -> None:
+    """A ROV's first reply carries its status alone (the default profile), so the
+    fleet's first statuses climb the acoustic trunk together, not a few ROVs an
+    exchange: the last is heard 9.1 s into the mission (seed 1), against 16.9 s when
+    the first replies carried an image trunk too."""
+    for name, rov in mission["rovs"].items():
+        assert rov["first_status_s"] is not None, name
+        assert rov["first_status_s"] <= 12.0, (name, rov["first_status_s"])
+
+
 def test_no_collision_nor_loss_on_any_link(mission: dict[str, Any]) -> None:
     links = mission["links"]
     assert {entry["link"] for entry in links.values()} == {link.name for link in FLEET14.links}

@@ -486,3 +486,24 @@ def test_teleoperation_goes_as_sticks_unless_it_changes_mode_or_arming() -> None
     size, teleop = exchange(Move(mode=NavMode.DEPTH_HOLD))
     assert size == 7
     assert teleop == [Teleop(Move(mode=NavMode.DEPTH_HOLD))]
+
+
+@pytest.mark.parametrize("status_first", [False, True])
+def test_a_status_first_session_answers_its_first_poll_with_the_status_alone(
+    status_first: bool,
+) -> None:
+    """With ``status_first`` (the default profile) the first reply of a session carries
+    no trunk even though an image is ready; the next ones carry its trunks. Without it
+    (the paper's), the first reply already carries trunk 0."""
+    rov = RovSession(RovParams(trunk_len=40, status_first=status_first), 0.0)
+    rov.offer_image(bytes(78))  # 2 trunks with the CRC
+
+    def reply() -> RovPdu:
+        [data] = rov.receive(encode_operator_pdu(OperatorPdu(rit=0)), 1.0)
+        return decode_rov_pdu(data)
+
+    first, second = reply(), reply()
+    assert first.status is not None
+    assert second.status is not None
+    assert (first.trunk == b"") is status_first
+    assert second.trunk != b""

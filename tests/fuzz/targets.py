@@ -363,6 +363,8 @@ ZENOH_KEYS: tuple[str, ...] = (
     keys.simnet_air(SWARM, "rf0", "rov3"),
     keys.simnet_heard(SWARM, "rf0", "rov3"),
     f"{keys.ROOT}/{SWARM}/not/a/umci/key",
+    keys.rov_orders(SWARM, 3),
+    keys.rov_events(SWARM, 3),
 )
 _KINDS = {parsed.kind for parsed in map(keys.parse, ZENOH_KEYS) if parsed is not None}
 if set(keys.KeyKind) != _KINDS:
@@ -521,6 +523,10 @@ def _zenoh_payloads() -> list[tuple[int, bytes]]:
         "z_m": 2.0, "heading_deg": 90, "roll_deg": 0, "pitch_deg": 0, "recovered": False,
         "t": 12.5, "last_order": None,
     }  # fmt: skip
+    order_update = {
+        "ticket": 2, "order": {"type": "goto", "x_m": 3.0}, "state": "done", "reason": "",
+        "t": 40.5,
+    }  # fmt: skip
     frame = _frames(Framing.UMCI)[2]
     return [
         (key(keys.gpli_tx(SWARM, "operator", "rf0")), frame),
@@ -529,6 +535,8 @@ def _zenoh_payloads() -> list[tuple[int, bytes]]:
         (key(keys.nav_pose(SWARM, "rov3")), msgpack.packb({"x": 1.0, "y": 2.0, "z": 3.0})),
         (key(keys.rov_status(SWARM, 3)), msgpack.packb(status_map)),
         (key(keys.rov_image(SWARM, 3)), msgpack.packb({"png": b"\x89PNG", "size": 4})),
+        (key(keys.rov_orders(SWARM, 3)), msgpack.packb(order_update)),
+        (key(keys.rov_events(SWARM, 3)), msgpack.packb({"event": "link_lost", "t": 9.0})),
         (key(keys.rov_cmd(SWARM, 3, keys.Command.VELOCITY)), msgpack.packb({"x": 0.5})),
         (key(keys.rov_cmd(SWARM, 3, keys.Command.ARM)), msgpack.packb({"arm": True})),
         (key(keys.simnet_events(SWARM)), msgpack.packb({"event": "rx_lost", "t": 1.0})),

@@ -136,6 +136,7 @@ class RovAgent:
             params = RovParams(
                 trunk_len=plan.trunk[node.name],
                 report_recovery=profile.report_recovery,
+                status_first=profile.status_first,
                 recovery=RecoveryParams(timeout_s=plan.heartbeat_timeout_s(node.name)),
             )
 

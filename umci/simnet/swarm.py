@@ -124,6 +124,7 @@ class SwarmWorld:
         params = RovParams(
             trunk_len=self.trunk[name],
             report_recovery=self.profile.report_recovery,
+            status_first=self.profile.status_first,
             recovery=RecoveryParams(timeout_s=self.plan.heartbeat_timeout_s(name)),
         )
         spec = self.scenario.node(name)
@@ -194,6 +195,9 @@ class SwarmWorld:
             rovs[rov.name] = {
                 "hops": self.scenario.hops(rov.name),
                 **status_intervals(record.statuses, 0.0, duration),
+                # When the operator first heard it (simulated seconds), as the real-time
+                # report counts from the command; None if it never was.
+                "first_status_s": round(record.statuses[0], 3) if record.statuses else None,
                 "status_interval_bound_s": round(self.bounds[rov.name], 3),
                 "status_interval_typical_s": round(self.typical[rov.name], 3),
                 "command_delay_ms_mean": round(mean_std(delays)[0] * 1000, 1),

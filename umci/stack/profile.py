@@ -58,6 +58,9 @@ class Profile:
     guard_sigmas: float = 3.0
     #: Whether the ROV reports link-loss recovery in its replies.
     report_recovery: bool = True
+    #: Whether the ROV's first reply of a session carries its status alone, no image
+    #: trunk (see :class:`~umci.stack.rov_session.RovParams`; the paper's did not).
+    status_first: bool = True
     #: Whether the operator polls before the ROV's reply has arrived (see the module).
     pipelined: bool = False
     #: Whether receivers repair single-bit errors from the CRC syndrome.
@@ -141,7 +144,14 @@ class Profile:
         return airtime + self._fixed_part_s(model)
 
 
-PAPER = Profile("paper", Framing.PAPER, trunk_len=40, fixed_cycle_s=0.640, report_recovery=False)
+PAPER = Profile(
+    "paper",
+    Framing.PAPER,
+    trunk_len=40,
+    fixed_cycle_s=0.640,
+    report_recovery=False,
+    status_first=False,
+)
 DEFAULT = Profile(
     "default",
     Framing.UMCI,

@@ -104,6 +104,11 @@ class RovParams:
     recovery: RecoveryParams = field(default_factory=RecoveryParams)
     #: Set the info byte's ``recovered`` bit after a link loss (the paper profile does not).
     report_recovery: bool = True
+    #: The session's first reply carries the status alone, whatever image is ready: on
+    #: a slow trunk each reply with a trunk is ~100 bytes, and a relay's first replies
+    #: would carry a few ROVs' frames each, so the fleet would be heard over several
+    #: exchanges (FLEET14's last first status at 16.9 s in virtual time, 9.1 s so).
+    status_first: bool = False
     #: Time between two PDUs of the hold-channel stream: the link's airtime per frame
     #: (the original paced at 1850 bit/s: 57 bytes every 0.25 s).
     hold_interval_s: float = 0.25
@@ -449,7 +454,7 @@ class RovSession:
 
     def _reply(self, pdu: OperatorPdu) -> RovPdu:
         trunks = self._trunks
-        if trunks is None:
+        if trunks is None or (self.params.status_first and self.replies == 1):
             return RovPdu(self.status, ci=self._cancel_pending)
         k = min(pdu.rit, len(trunks) - 1)
         if self.params.pipelined and k == self._last_sent:

@@ -73,7 +73,6 @@ class OneLink:
         return RovParams(
             trunk_len=self.trunk_len,
             report_recovery=self.profile.report_recovery,
-            status_first=self.profile.status_first,
             hold_interval_s=self.airtime(self.profile.rov_frame_max(self.trunk_len))
             + self.model.intrinsic_delay_ms / 1000,
             pipelined=self.profile.pipelined,

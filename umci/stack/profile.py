@@ -58,8 +58,10 @@ class Profile:
     guard_sigmas: float = 3.0
     #: Whether the ROV reports link-loss recovery in its replies.
     report_recovery: bool = True
-    #: Whether the ROV's first reply of a session carries its status alone, no image
-    #: trunk (see :class:`~umci.stack.rov_session.RovParams`; the paper's did not).
+    #: Whether, on a multi-hop scenario, the ROV's first reply of a session carries its
+    #: status alone, no image trunk (see :class:`~umci.stack.rov_session.RovParams`;
+    #: the paper's did not). One link gains nothing by it: its one ROV's reply crosses
+    #: no relay, and its first reply keeps the size of the others (the delay jitter).
     status_first: bool = True
     #: Whether the operator polls before the ROV's reply has arrived (see the module).
     pipelined: bool = False

@@ -518,8 +518,8 @@ def warm_up(
     two processes compile at once (:func:`umci.codecs.compiled.once`): one compiles,
     the others wait and load. ``report`` hears whether it waits, compiles or loads.
     ``parallel``: a cold cache is compiled by two helper processes at once, the
-    encoder's kernels in one and the decoder's in the other (10 s rather than 15 on
-    two cores; :func:`umci.codecs.compiled.compile_in_parallel`). ``compile`` False:
+    encoder's kernels in one and the decoder's in the other (12.9 s rather than 15.3
+    alone on two cores; :func:`umci.codecs.compiled.compile_in_parallel`). ``compile`` False:
     never compile here, wait for another process to have compiled them.
     """
     cold = compiled.compile_in_parallel if parallel else None

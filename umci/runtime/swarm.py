@@ -123,16 +123,6 @@ def _deal(names: list[str], hands: int) -> list[list[str]]:
 
 
 @dataclass
-class _Progress:
-    """How far a cold compile is: numba's index files, when it began (wall clock) and
-    how many of them were last said to be written."""
-
-    indexes: list[str] | None = None
-    since: float = 0.0
-    shown: int = -1
-
-
-@dataclass
 class RovSeen:
     """What the swarm's own session saw of one ROV."""
 
@@ -310,16 +300,20 @@ class Swarm:
 
     def _follow_warm_up(self, say: Callable[[str], None]) -> None:
         """Say what the warm-up child says until it ends, and how it went."""
-        self._watch_warm_up(say, _Progress())
+        self._watch_warm_up(say)
         try:
             self._warm_up_done(say)
         except UmciError as exc:
             if self.stopped is None:  # not killed by the swarm's own stop
                 say(f"{exc}: no node can send images")
 
-    def _watch_warm_up(self, say: Callable[[str], None], progress: _Progress) -> None:
+    def _watch_warm_up(self, say: Callable[[str], None]) -> None:
         """Say what the warm-up child says (and how far a cold compile is) until it ends."""
         path = self.log_dir / "compile.log"
+        # A cold compile's numba index files, when it began (wall clock), and how many
+        # of them were last said to be written.
+        indexes: list[str] | None = None
+        since, shown = 0.0, -1
         while True:
             try:
                 event = self._warm_events.get(timeout=PROGRESS_INTERVAL_S)
@@ -331,24 +325,21 @@ class Swarm:
             if phase == "waiting":
                 say(f"waiting for another process compiling the image coder (see {path})")
             elif phase == "compiling":
-                progress.indexes = event.get("indexes", [])
-                progress.since = event.get("since", 0)
-                progress.shown = 0
+                indexes, since, shown = event.get("indexes", []), event.get("since", 0), 0
                 say(
                     f"compiling the image coder, first run only: ~{event.get('estimate_s')} s "
-                    f"({len(progress.indexes)} kernels); the nodes run meanwhile and send "
+                    f"({len(indexes)} kernels); the nodes run meanwhile and send "
                     "images once it is done"
                 )
             elif phase == "done":
                 self.compiled = bool(event.get("compiled"))
-            if progress.indexes is not None and phase != "done":
-                done = _fresh(progress.indexes, progress.since)
-                if done != progress.shown:
-                    progress.shown = done
+            if indexes is not None and phase != "done":
+                done = _fresh(indexes, since)
+                if done != shown:
+                    shown = done
                     elapsed = time.monotonic() - self._warm_started
                     say(
-                        f"compiling the image coder: {done}/{len(progress.indexes)} "
-                        f"kernels, {elapsed:.0f} s"
+                        f"compiling the image coder: {done}/{len(indexes)} kernels, {elapsed:.0f} s"
                     )
 
     def _warm_up_done(self, say: Callable[[str], None]) -> None:

@@ -215,3 +215,17 @@ def test_a_relay_cuts_through_a_fast_link_below_it(answer: bool) -> None:
     else:
         assert sources == [2]
         assert when == pytest.approx(hold)
+
+
+def test_a_flow_never_served_goes_before_those_served() -> None:
+    # A relay already forwarding two ROVs' images hears a third ROV's first status:
+    # it leaves in the next transmission, not behind a round of the others.
+    queues = FlowQueues()
+    queues.push(3, b"img3a")
+    queues.push(5, b"img5a")
+    assert queues.pop_fitting(5) == [b"img3a"]
+    queues.push(3, b"img3b")
+    queues.push(9, b"status9")
+    queues.push(7, b"status7")
+    # 5, 9 and 7 were never served (they go in the order they came), then 3.
+    assert [queues.pop() for _ in range(5)] == [b"img5a", b"status9", b"status7", b"img3b", None]

@@ -11,7 +11,8 @@ order or status is worth less than the fresh one behind it.
 from __future__ import annotations
 
 from collections import OrderedDict, deque
-from collections.abc import Container
+from collections.abc import Container, Iterator
+from itertools import chain
 
 #: Frames one flow may have waiting for a link.
 DEFAULT_PER_FLOW = 8
@@ -28,15 +29,38 @@ class FlowQueues:
         self.dropped = 0
         #: Frames replaced by a newer one of the same flow (see supersede).
         self.superseded = 0
-        # Flows in round-robin order: the next to serve first.
+        # Flows in round-robin order, the one served longest ago first. A flow never
+        # served goes before them all (in the order the flows came): a relay hears a
+        # ROV's first frame, its first status, while the ROVs heard before fill its
+        # replies, and behind them that status could miss a slow parent's poll or two,
+        # seconds each on an acoustic trunk.
+        self._unserved: OrderedDict[int, deque[bytes]] = OrderedDict()
         self._flows: OrderedDict[int, deque[bytes]] = OrderedDict()
 
     def __len__(self) -> int:
-        return sum(len(q) for q in self._flows.values())
+        return sum(len(q) for _, q in self._in_turn())
+
+    def _in_turn(self) -> Iterator[tuple[int, deque[bytes]]]:
+        """Every flow and its FIFO, the next to serve first."""
+        return chain(self._unserved.items(), self._flows.items())
+
+    def _queue_of(self, flow: int) -> deque[bytes]:
+        queue = self._flows.get(flow)
+        if queue is None:
+            queue = self._unserved.setdefault(flow, deque())
+        return queue
+
+    def _served(self, flow: int) -> None:
+        """``flow`` was served: the others go first."""
+        queue = self._unserved.pop(flow, None)
+        if queue is not None:
+            self._flows[flow] = queue
+        else:
+            self._flows.move_to_end(flow)
 
     def push(self, flow: int, frame: bytes) -> bool:
         """Queue a frame; False when that dropped the flow's oldest frame."""
-        queue = self._flows.setdefault(flow, deque())
+        queue = self._queue_of(flow)
         queue.append(frame)
         if len(queue) > self.per_flow:
             queue.popleft()
@@ -47,7 +71,7 @@ class FlowQueues:
     def supersede(self, flow: int, frame: bytes) -> int:
         """Queue ``frame`` in place of what its flow still holds (frames it makes stale);
         how many it replaced."""
-        queue = self._flows.setdefault(flow, deque())
+        queue = self._queue_of(flow)
         replaced = len(queue)
         queue.clear()
         queue.append(frame)
@@ -57,17 +81,18 @@ class FlowQueues:
     def has(self, flows: Container[int] | None = None) -> bool:
         """Whether a frame of one of ``flows`` (None: any) is waiting (a loop, not
         ``any()`` over a generator: every poll asks it of every slave)."""
-        for flow, queue in self._flows.items():
-            if queue and (flows is None or flow in flows):
-                return True
+        for turn in (self._unserved, self._flows):
+            for flow, queue in turn.items():
+                if queue and (flows is None or flow in flows):
+                    return True
         return False
 
     def pop(self, flows: Container[int] | None = None) -> bytes | None:
         """The next frame of the first flow in turn among ``flows`` (None: any)."""
-        for flow, queue in self._flows.items():
+        for flow, queue in self._in_turn():
             if queue and (flows is None or flow in flows):
                 frame = queue.popleft()
-                self._flows.move_to_end(flow)  # it was served: the others go first
+                self._served(flow)
                 return frame
         return None
 
@@ -81,11 +106,11 @@ class FlowQueues:
         out: list[bytes] = []
         left = budget
         while True:
-            for flow, queue in self._flows.items():
+            for flow, queue in self._in_turn():
                 wanted = queue and (flows is None or flow in flows)
                 if wanted and (not out or len(queue[0]) <= left):
                     frame = queue.popleft()
-                    self._flows.move_to_end(flow)
+                    self._served(flow)
                     out.append(frame)
                     left -= len(frame)
                     break

@@ -8,6 +8,7 @@ processes, and a pack refuses what its scenario does not have before anything st
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +17,7 @@ from typing import Any
 import pytest
 
 from tests.conftest import free_port
-from tests.helpers import ROOT, run_umci
+from tests.helpers import ROOT, run_umci, wait_for_images
 from umci import config, keys
 from umci.runtime import messages
 from umci.runtime.swarm import Swarm
@@ -27,7 +28,7 @@ TWINBOT = config.load_packaged("twinbot")
 
 def test_pack_processes_needs_pack_and_a_positive_count() -> None:
     for args in (["--pack-processes", "2"], ["--pack", "--pack-processes", "0"]):
-        result = run_umci("swarm", *args, "--duration", "1")
+        result = run_umci("swarm", *args, "--duration", "1", "--no-console")
         assert result.returncode == 2, result.stderr
         assert "--pack-processes" in result.stderr
         assert len(result.stderr.strip().splitlines()) == 1, result.stderr
@@ -79,8 +80,8 @@ def test_a_packed_swarm_has_a_process_per_kind_and_the_nodes_dealt_among_n(
 def test_a_packed_twinbot_swarm_carries_every_rovs_statuses_and_images(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     swarm = subprocess.Popen(
-        [sys.executable, "-m", "umci", "swarm", "--pack", "--pack-processes", "2",
-         "--duration", "80", "--json",
+        [sys.executable, "-m", "umci", "swarm", "--pack", "--pack-processes", "2", "--no-console",
+         "--duration", "150", "--json",
          "--listen", endpoint, "--logs", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip
@@ -93,10 +94,16 @@ def test_a_packed_twinbot_swarm_carries_every_rovs_statuses_and_images(tmp_path:
         lambda sample: events.append(messages.unpack(sample.payload.to_bytes())),
     )
     try:
-        out, err = swarm.communicate(timeout=200)
+        # Stopped by Ctrl-C once every ROV's image came, as a user would.
+        addresses = {rov.address for rov in TWINBOT.rovs}
+        assert wait_for_images(endpoint, "twinbot", addresses, timeout=140)
+        swarm.send_signal(signal.SIGINT)
+        out, err = swarm.communicate(timeout=60)
     finally:
         subscriber.undeclare()
         session.close()
+        if swarm.poll() is None:
+            swarm.kill()
     assert swarm.returncode == 0, err
     report = json.loads(out)
     up = [e for e in events if e["event"] == "node_up"]

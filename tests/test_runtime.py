@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -19,7 +20,7 @@ import pytest
 import zenoh
 
 from tests.conftest import free_port
-from tests.helpers import wait_for
+from tests.helpers import pids_with, wait_for, wait_for_images
 from umci import config, keys
 from umci.runtime import messages
 from umci.runtime.swarm import FIRST_BACKOFF_S, HEALTHY_S, Child, Swarm
@@ -328,24 +329,11 @@ def test_heartbeat_loss_makes_the_rov_backtrack_through_mavlink(procs: Processes
         watch.close()
 
 
-def _pids_with(*words: str) -> list[int]:
-    """Processes whose command line holds every one of ``words``."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            except OSError:
-                continue
-            if all(word in cmdline for word in words):
-                pids.append(int(entry.name))
-    return pids
-
-
 def test_umci_swarm_runs_supervises_and_leaves_nothing_behind(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     swarm = subprocess.Popen(
-        [*UMCI, "swarm", str(MERBOTS), "--duration", "40", "--json", "--listen", endpoint,
+        [*UMCI, "swarm", str(MERBOTS), "--duration", "40", "--json", "--no-console",
+         "--listen", endpoint,
          "--logs", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip
@@ -353,13 +341,16 @@ def test_umci_swarm_runs_supervises_and_leaves_nothing_behind(tmp_path: Path) ->
     watch = Listener(endpoint, status_key)
     try:
         assert wait_for(lambda: len(watch.got[status_key]) >= 3, timeout=30)
-        (node,) = _pids_with("umci", "node", "--name", "bluerov", endpoint)
+        (node,) = pids_with("umci", "node", "--name", "bluerov", endpoint)
         os.kill(node, signal.SIGKILL)
         killed = time.monotonic()
         time.sleep(1.0)  # statuses already on their way do not count
         seen = len(watch.got[status_key])
         assert wait_for(lambda: len(watch.got[status_key]) > seen, timeout=20)
         back_after = watch.got[status_key][seen][0] - killed
+        # Stopped by Ctrl-C once an image came, as a user would.
+        assert wait_for_images(endpoint, "merbots", {1}, timeout=40)
+        swarm.send_signal(signal.SIGINT)
     finally:
         watch.close()
     out, err = swarm.communicate(timeout=90)
@@ -370,7 +361,7 @@ def test_umci_swarm_runs_supervises_and_leaves_nothing_behind(tmp_path: Path) ->
     assert rov["status_interval_s_mean"] > 0
     assert report["restarts"] == {"node bluerov": 1}
     assert back_after < 20
-    assert _pids_with(endpoint) == []  # every child is gone
+    assert pids_with(endpoint) == []  # every child is gone
     assert (tmp_path / "node-bluerov.log").read_text()
 
 
@@ -481,13 +472,21 @@ def test_the_s2cr_plugin_runs_unchanged_against_emulated_modems(
 
 def test_umci_swarm_with_emulated_modems_drives_the_real_serial_plugins(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    result = subprocess.run(
-        [*UMCI, "swarm", str(MERBOTS), "--modems", "emulated", "--duration", "30", "--json",
-         "--listen", endpoint, "--logs", str(tmp_path)],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
+    swarm = subprocess.Popen(
+        [*UMCI, "swarm", str(MERBOTS), "--modems", "emulated", "--duration", "60", "--json",
+         "--no-console", "--listen", endpoint, "--logs", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    report = json.loads(result.stdout)
+    try:
+        # An image crossed the emulated modems: stopped by Ctrl-C, as a user would.
+        assert wait_for_images(endpoint, "merbots", {1}, timeout=50)
+        swarm.send_signal(signal.SIGINT)
+        out, err = swarm.communicate(timeout=60)
+    finally:
+        if swarm.poll() is None:
+            swarm.kill()
+    assert swarm.returncode == 0, err
+    report = json.loads(out)
     assert report["rovs"]["bluerov"]["status_interval_s_mean"] > 0
     assert {p["device"] for p in report["plugins"].values()} == {"s100"}
     assert all(p["state"] == "up" for p in report["plugins"].values())
@@ -495,20 +494,59 @@ def test_umci_swarm_with_emulated_modems_drives_the_real_serial_plugins(tmp_path
 
 
 def test_the_main_job_runs_the_embedded_five_rov_swarm(tmp_path: Path) -> None:
-    """The README's main command, on a free port: every ROV's status and images arrive."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    result = subprocess.run(
-        [*UMCI, "swarm", "--duration", "100", "--json", "--listen", endpoint,
-         "--logs", str(tmp_path)],
-        capture_output=True, text=True, cwd=ROOT, timeout=180,
+    """The README's main command, on free ports: every ROV's status and images arrive,
+    and its console shows the five ROVs in a real browser (the README's screenshot:
+    ``UMCI_SCREENSHOT=docs/console-twinbot.png`` writes it there). Stopped by Ctrl-C
+    once every ROV's image came, as a user would."""
+    endpoint, port = f"tcp/127.0.0.1:{free_port()}", free_port()
+    swarm = subprocess.Popen(
+        [*UMCI, "swarm", "--duration", "150", "--json", "--listen", endpoint,
+         "--console", f"127.0.0.1:{port}", "--logs", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    report = json.loads(result.stdout)
+    names = {"relay", "iv1", "iv2", "inspector", "scout"}
+    addresses = {node.address for node in config.load_default().rovs}
+    try:
+        _screenshot_console(f"http://127.0.0.1:{port}/", names, tmp_path / "console.png")
+        assert wait_for_images(endpoint, "twinbot", addresses, timeout=120)
+        swarm.send_signal(signal.SIGINT)
+        out, err = swarm.communicate(timeout=60)
+    finally:
+        if swarm.poll() is None:
+            swarm.kill()
+            swarm.communicate()
+    assert swarm.returncode == 0, err
+    assert "operator console: http://127.0.0.1:" in err
+    report = json.loads(out)
     assert report["scenario"] == "twinbot"
-    assert set(report["rovs"]) == {"relay", "iv1", "iv2", "inspector", "scout"}
+    assert set(report["rovs"]) == names
     for name, rov in report["rovs"].items():
         assert rov["status_interval_s_mean"] > 0, name
         assert rov["images_delivered"] >= 1, name
         # Each ROV flew a umci vehicle-sim, which heard its agent's GCS heartbeats.
         assert "GCS heartbeat" in (tmp_path / f"vehicle-{name}.log").read_text(), name
     assert report["cpu_fraction"] < 0.5
+
+
+def _screenshot_console(url: str, names: set[str], path: Path) -> None:
+    """The swarm's console in Chromium: a marker and a card for every ROV once each is
+    heard, the selected one's image; a screenshot of it all."""
+    from tests.browser import chromium, console_fleet, open_console
+
+    def every_rov_heard() -> bool:
+        rovs = console_fleet(url).get("rovs", {})
+        return bool(rovs) and all((rov["status"] or {}).get("ready") for rov in rovs.values())
+
+    assert wait_for(every_rov_heard, timeout=60, every=0.5)
+    with chromium() as browser:
+        page = open_console(browser, url)
+        for name in names:
+            assert page.locator(f"#map [data-rov='{name}']").count() == 1, name
+            assert page.locator(f".card[data-rov='{name}']").count() == 1, name
+        page.locator(".card[data-rov='iv1']").click()
+        page.wait_for_selector("#image[data-complete='1']", timeout=60_000)
+        page.screenshot(path=str(path))
+        assert page.errors == []
+    wanted = os.environ.get("UMCI_SCREENSHOT")
+    if wanted:
+        shutil.copyfile(path, ROOT / wanted)

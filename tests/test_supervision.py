@@ -2,9 +2,10 @@
 stops the swarm before it starts anything else, and the report counts the silence
 after the last status.
 
-Real processes throughout: ``umci swarm`` on MERBOTS (seven children), killed with
-SIGKILL as an operator's ``kill -9`` or the OOM killer would; a supervisor whose child
-starts a process of its own; a port held by a listening socket.
+Real processes throughout: ``umci swarm`` on MERBOTS (eight children, its console
+included), killed with SIGKILL as an operator's ``kill -9`` or the OOM killer would;
+a supervisor whose child starts a process of its own; a port held by a listening
+socket.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import pytest
 from tests.conftest import free_port
 from tests.helpers import ROOT, wait_for
 from umci import config
+from umci.console.address import ConsoleAddress
 from umci.errors import UmciError
 from umci.runtime import swarm as swarm_module
 from umci.runtime.swarm import Swarm
@@ -85,11 +87,13 @@ pytestmark = [
 
 
 def test_every_child_of_a_killed_swarm_dies_with_it(tmp_path: Path, leftovers: list[int]) -> None:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    expected = len(Swarm(config.load_scenario(MERBOTS), MERBOTS, endpoint, tmp_path).children)
+    endpoint, port = f"tcp/127.0.0.1:{free_port()}", free_port()
+    console = ConsoleAddress.for_listen("127.0.0.1", port)
+    scenario = config.load_scenario(MERBOTS)
+    expected = len(Swarm(scenario, MERBOTS, endpoint, tmp_path, console=console).children)
     supervisor = subprocess.Popen(
         [*UMCI, "swarm", str(MERBOTS), "--duration", "120", "--listen", endpoint,
-         "--logs", str(tmp_path)],
+         "--console", console.listen, "--logs", str(tmp_path)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT,
     )  # fmt: skip
     try:
@@ -123,6 +127,7 @@ SUPERVISOR = f"""
 import sys, time
 from pathlib import Path
 from umci import config
+from umci.console.address import ConsoleAddress
 from umci.runtime.swarm import Child, Swarm
 logs = Path(sys.argv[1])
 swarm = Swarm(config.load_packaged("merbots"), logs / "s.yaml", "tcp/127.0.0.1:1", logs)
@@ -170,8 +175,8 @@ def test_a_swarm_whose_router_port_is_in_use_stops_with_one_line(
     tmp_path: Path, busy_endpoint: str
 ) -> None:
     supervisor = subprocess.Popen(
-        [*UMCI, "swarm", str(MERBOTS), "--duration", "20", "--listen", busy_endpoint,
-         "--logs", str(tmp_path)],
+        [*UMCI, "swarm", str(MERBOTS), "--duration", "20", "--no-console",
+         "--listen", busy_endpoint, "--logs", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip
     try:

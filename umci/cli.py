@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 from umci import __version__
 from umci.commands import config as config_cmd
+from umci.commands import console as console_cmd
 from umci.commands import debt as debt_cmd
 from umci.commands import frame as frame_cmd
 from umci.commands import pack as pack_cmd
@@ -24,7 +25,16 @@ from umci.errors import UmciError
 #: Exit status of a run stopped by a user error.
 EXIT_USAGE = 2
 
-_COMMANDS = (frame_cmd, config_cmd, debt_cmd, sim_cmd, runtime_cmd, vehicle_cmd, pack_cmd)
+_COMMANDS = (
+    frame_cmd,
+    config_cmd,
+    debt_cmd,
+    sim_cmd,
+    runtime_cmd,
+    vehicle_cmd,
+    pack_cmd,
+    console_cmd,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

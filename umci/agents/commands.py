@@ -268,6 +268,14 @@ def _sticks(value: float) -> int:
     return round(STICK_LIMIT * value)
 
 
+def velocity(values: dict[str, Any]) -> tuple[float, float, float, float]:
+    """A ``velocity`` payload's sticks (x, y, z, r, fractions of a full stick), checked as
+    the operator agent checks them; CommandError names what is wrong. The console
+    checks a browser's sticks with it before pacing them."""
+    v = _validate(_Velocity, values)
+    return v.x, v.y, v.z, v.r
+
+
 def apply(
     session: OperatorSession, command: Command, values: dict[str, Any], now: float
 ) -> dict[str, Any]:

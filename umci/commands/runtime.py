@@ -467,6 +467,16 @@ def register_swarm(subparsers: Any) -> None:
         metavar="N",
         help="with --pack, how many processes the nodes are dealt into (default: one per core)",
     )
+    swarm.add_argument(
+        "--console",
+        default="127.0.0.1:8080",
+        metavar="HOST:PORT",
+        help="where the operator console (umci console) listens; its URL is printed at "
+        "start (default 127.0.0.1:8080: this computer only)",
+    )
+    swarm.add_argument(
+        "--no-console", action="store_true", help="do not start the operator console"
+    )
     swarm.set_defaults(func=run_swarm)
 
 
@@ -493,6 +503,7 @@ def run_swarm(args: argparse.Namespace) -> int:
     scenario = config.load_scenario(path)
     for warning in config.scenario_warnings(scenario):  # what umci config check says
         print(f"{path}: warning: {warning}", file=sys.stderr)
+    console = None if args.no_console else _console_url(args.console)
     stop = _stop_on_signals()
     swarm = Swarm(
         scenario,
@@ -502,6 +513,7 @@ def run_swarm(args: argparse.Namespace) -> int:
         emulated=args.modems == "emulated",
         pack=packs,
         command_started=command_started,
+        console=console,
     )
 
     def say(line: str) -> None:
@@ -513,6 +525,8 @@ def run_swarm(args: argparse.Namespace) -> int:
             f"{scenario.swarm}, {len(swarm.children)} processes, router on {args.listen}, "
             f"logs in {logs}"
         )
+        if console is not None:
+            say(f"operator console: {console.url}")
         deadline = None if args.duration is None else time.monotonic() + args.duration
         with _live_table(swarm) as refresh:
             shown = 0.0
@@ -528,6 +542,31 @@ def run_swarm(args: argparse.Namespace) -> int:
     report = swarm.report()
     print(json.dumps(report) if args.json else _swarm_summary(report), flush=True)
     return 0
+
+
+def _console_url(listen: str) -> Any:
+    """The console the swarm starts, checked before anything starts: a port already in
+    use would otherwise show only in the console's log."""
+    import socket
+
+    from umci.console.address import ConsoleAddress, parse_listen
+    from umci.errors import UmciError
+
+    try:
+        host, port = parse_listen(listen)
+    except ValueError as exc:
+        raise UmciError(str(exc).replace("--listen", "--console")) from None
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError as exc:
+            raise UmciError(
+                f"the console cannot listen on {listen}: {exc.strerror or exc}; "
+                "choose another with --console HOST:PORT, or --no-console"
+            ) from None
+    return ConsoleAddress.for_listen(host, port)
 
 
 def _live_table(swarm: Any) -> Any:

@@ -60,6 +60,7 @@ import zenoh
 
 from umci import keys
 from umci.config import Medium, Scenario
+from umci.console.address import TOKEN_ENV, ConsoleAddress
 from umci.errors import DecodeError, UmciError
 from umci.runtime import messages
 from umci.runtime.untrusted import Refusals
@@ -114,6 +115,8 @@ class Child:
     restarts: int = 0
     backoff_s: float = FIRST_BACKOFF_S
     due: float = 0.0
+    #: What it adds to this process's environment.
+    env: dict[str, str] = field(default_factory=dict)
 
 
 def _deal(names: list[str], hands: int) -> list[list[str]]:
@@ -148,11 +151,13 @@ class Swarm:
         emulated: bool = False,
         pack: int = 0,
         command_started: float | None = None,
+        console: ConsoleAddress | None = None,
     ):
         """``pack``: run the simulated modems in one process (``umci pack``), the simulated
         vehicles in another and the nodes in ``pack`` (0: a process for each).
         ``command_started``: when the user's command began (monotonic; default now),
-        what the report's ``first_status_s`` and ``first_image_s`` count from."""
+        what the report's ``first_status_s`` and ``first_image_s`` count from.
+        ``console``: where the operator console (``umci console``) listens; None: none."""
         self.scenario = scenario
         self.endpoint = endpoint
         self.log_dir = log_dir
@@ -227,6 +232,15 @@ class Swarm:
                         log_dir / f"node-{node.name}.log",
                     )
                 )
+        if console is not None:
+            self.children.append(
+                Child(
+                    "console",
+                    [*umci, "console", *common, "--listen", console.listen],
+                    log_dir / "console.log",
+                    env={TOKEN_ENV: console.token} if console.token else {},
+                )
+            )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
         self.plugins: dict[str, dict[str, Any]] = {}
         #: The plugins a state may come from: ``<link>/<node>`` of the scenario's links.
@@ -402,7 +416,7 @@ class Swarm:
 
     def _spawn(self, child: Child) -> None:
         out = child.log.open("ab")
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", **child.env}
         child.proc = subprocess.Popen(
             child.args,
             stdout=out,

@@ -118,7 +118,7 @@ def main() -> None:
         session.declare_subscriber(keys.rov_image(fleet(url)["swarm"], addr), stamp)
         rovs = lambda: fleet(url).get("rovs", {}).values()  # noqa: E731
         wait(lambda: all((r["status"] or {}).get("ready") for r in rovs()), 90, "every ROV")
-        (console_pid,) = pids_with("umci", "console", f"127.0.0.1:{port}")
+        (console_pid,) = pids_with("umci console", f"127.0.0.1:{port}")
         with sync_playwright() as playwright:
             browser = playwright.chromium.launch(
                 executable_path=chromium, headless=True, args=["--no-sandbox"]

@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from umci import config, keys
-from umci.codecs.debt import MAX_SIZE, read_header
+from umci.codecs.debt_header import MAX_SIZE, read_header
 from umci.errors import DecodeError
 from umci.runtime import messages
-from umci.simnet.rov import DEFAULT_IMAGE_BYTES
+from umci.stack.orders import DEFAULT_IMAGE_BYTES
 
 #: Complete images kept per ROV for the page's strip.
 STRIP = 6

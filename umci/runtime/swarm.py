@@ -97,6 +97,9 @@ PR_SET_PDEATHSIG = 1
 WARM_UP = [sys.executable, "-m", "umci.codecs.compiled"]
 #: How much lower the warm-up child's priority is than the nodes' (``nice``).
 WARM_UP_NICE = 10
+#: The console's niceness: a person's screen can wait a few milliseconds for a slot,
+#: the nodes' TDMA slots and replies cannot (its imports at start competed with theirs).
+CONSOLE_NICE = 5
 #: How often the terminal hears how far a cold compile is.
 PROGRESS_INTERVAL_S = 2.0
 
@@ -117,6 +120,8 @@ class Child:
     due: float = 0.0
     #: What it adds to this process's environment.
     env: dict[str, str] = field(default_factory=dict)
+    #: How much lower its priority is than the swarm's.
+    nice: int = 0
 
 
 def _deal(names: list[str], hands: int) -> list[list[str]]:
@@ -239,6 +244,7 @@ class Swarm:
                     [*umci, "console", *common, "--listen", console.listen],
                     log_dir / "console.log",
                     env={TOKEN_ENV: console.token} if console.token else {},
+                    nice=CONSOLE_NICE,
                 )
             )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
@@ -424,7 +430,7 @@ class Swarm:
             env=env,
             # Only setpgid and prctl run between fork and exec (glibc's malloc is
             # fork-safe, so the Zenoh threads of this process cannot deadlock them).
-            preexec_fn=_in_group(self._group(), os.getpid()),
+            preexec_fn=_in_group(self._group(), os.getpid(), nice=child.nice),
         )
         out.close()
         child.started = time.monotonic()

@@ -24,6 +24,7 @@ from umci.simnet.camera import SeabedCamera
 from umci.simnet.vehicle import Vehicle
 from umci.stack.clock import Clock
 from umci.stack.orders import (
+    DEFAULT_IMAGE_BYTES,
     DisableKeepOrientation,
     GoTo,
     ImageSettings,
@@ -47,8 +48,6 @@ VEHICLE_STEP_S = 0.1
 #: Where the simulated seabed is: this far below the ROV's start depth (a scenario
 #: does not say where the bottom is; this is a BlueROV's usual survey altitude).
 SEABED_BELOW_START_M = 2.5
-#: 10 trunks of 40 bytes: the MERBOTS GUI's packets setting converted to bytes.
-DEFAULT_IMAGE_BYTES = 398
 
 
 class Pilot(Protocol):

@@ -22,8 +22,15 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from umci.errors import ConfigError
-from umci.simnet.rov import DEFAULT_IMAGE_BYTES, node_position
-from umci.stack.orders import GoTo, ImageSettings, KeepOrientation, Move, NavMode
+from umci.simnet.rov import node_position
+from umci.stack.orders import (
+    DEFAULT_IMAGE_BYTES,
+    GoTo,
+    ImageSettings,
+    KeepOrientation,
+    Move,
+    NavMode,
+)
 
 if TYPE_CHECKING:
     from umci.simnet.swarm import SwarmWorld

@@ -25,14 +25,21 @@ from umci.errors import ConfigError
 from umci.simnet import SCRIPTS
 from umci.simnet.channel import Channel, link_rng
 from umci.simnet.report import Recorder, direction_report, run_header
-from umci.simnet.rov import DEFAULT_IMAGE_BYTES, SimRov, node_position
+from umci.simnet.rov import SimRov, node_position
 from umci.simnet.scheduler import Scheduler
 from umci.stack.cycle import OneLink, OperatorCycle, is_one_link
 from umci.stack.frame import OPERATOR_ADDRESS, Framing
 from umci.stack.operator_session import (
     OperatorSession,
 )
-from umci.stack.orders import GoTo, ImageSettings, KeepOrientation, Move, NavMode
+from umci.stack.orders import (
+    DEFAULT_IMAGE_BYTES,
+    GoTo,
+    ImageSettings,
+    KeepOrientation,
+    Move,
+    NavMode,
+)
 from umci.stack.profile import PROFILES, Profile
 from umci.stack.recovery import Position
 

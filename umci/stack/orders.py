@@ -225,6 +225,11 @@ class HoldChannel:
         return cls(seconds=values["seconds"])
 
 
+#: The image size a ROV codes at before any ImageSettings order (and for an order of
+#: size 0): 10 trunks of 40 bytes, the MERBOTS GUI's packets setting in bytes.
+DEFAULT_IMAGE_BYTES = 398
+
+
 @dataclass(frozen=True)
 class ImageSettings:
     """Image coder settings: ROI rectangle in pixels, ROI shift, grey or colour, size in bytes.

@@ -17,6 +17,8 @@ from umci.commands import console as console_cmd
 from umci.commands import debt as debt_cmd
 from umci.commands import frame as frame_cmd
 from umci.commands import pack as pack_cmd
+from umci.commands import record as record_cmd
+from umci.commands import replay as replay_cmd
 from umci.commands import runtime as runtime_cmd
 from umci.commands import sim as sim_cmd
 from umci.commands import vehicle as vehicle_cmd
@@ -34,6 +36,8 @@ _COMMANDS = (
     vehicle_cmd,
     pack_cmd,
     console_cmd,
+    record_cmd,
+    replay_cmd,
 )
 
 

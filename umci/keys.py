@@ -18,6 +18,7 @@ address in decimal)::
     umci/<swarm>/rov/<addr>/cmd/<command>   commands from clients to the operator agent
     umci/<swarm>/rov/<addr>/orders          each change of state of an order (msgpack)
     umci/<swarm>/rov/<addr>/events          link lost and restored, node up, image dropped (msgpack)
+    umci/<swarm>/rov/<addr>/commands        each command answered, and its reply (msgpack)
     umci/<swarm>/simnet/events              channel events of the simulated media (msgpack)
     umci/<swarm>/simnet/alive               liveliness token of the channel service
     umci/<swarm>/simnet/stats               queryable: traffic per link direction (msgpack)
@@ -86,6 +87,7 @@ class KeyKind(str, enum.Enum):
     SIMNET_EVENTS = "simnet_events"
     SIMNET_STATS = "simnet_stats"
     SIMNET_FRAME = "simnet_frame"
+    ROV_COMMANDS = "rov_commands"
 
 
 class WaterStream(str, enum.Enum):
@@ -204,6 +206,12 @@ def rov_orders(swarm: str, addr: int) -> str:
 def rov_events(swarm: str, addr: int) -> str:
     """What happened to the ROV at ``addr``'s link, node and images, as the operator saw it."""
     return f"{swarm_prefix(swarm)}/rov/{_address(addr)}/events"
+
+
+def rov_commands(swarm: str, addr: int) -> str:
+    """Each command the operator agent answered about the ROV at ``addr``, and its
+    reply: queries never reach subscribers, so a recorder learns them here."""
+    return f"{swarm_prefix(swarm)}/rov/{_address(addr)}/commands"
 
 
 def rov_cmd(swarm: str, addr: int, command: Command) -> str:
@@ -325,6 +333,8 @@ def _parse_rov(swarm: str, rest: list[str]) -> ParsedKey | None:
         return ParsedKey(KeyKind.ROV_ORDERS, swarm, addr=addr)
     if tail == ["events"]:
         return ParsedKey(KeyKind.ROV_EVENTS, swarm, addr=addr)
+    if tail == ["commands"]:
+        return ParsedKey(KeyKind.ROV_COMMANDS, swarm, addr=addr)
     if len(tail) == 2 and tail[0] == "cmd" and tail[1] in Command._value2member_map_:
         return ParsedKey(KeyKind.ROV_CMD, swarm, addr=addr, command=Command(tail[1]))
     return None

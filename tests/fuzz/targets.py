@@ -365,6 +365,7 @@ ZENOH_KEYS: tuple[str, ...] = (
     f"{keys.ROOT}/{SWARM}/not/a/umci/key",
     keys.rov_orders(SWARM, 3),
     keys.rov_events(SWARM, 3),
+    keys.rov_commands(SWARM, 3),
 )
 _KINDS = {parsed.kind for parsed in map(keys.parse, ZENOH_KEYS) if parsed is not None}
 if set(keys.KeyKind) != _KINDS:
@@ -537,6 +538,7 @@ def _zenoh_payloads() -> list[tuple[int, bytes]]:
         (key(keys.rov_image(SWARM, 3)), msgpack.packb({"png": b"\x89PNG", "size": 4})),
         (key(keys.rov_orders(SWARM, 3)), msgpack.packb(order_update)),
         (key(keys.rov_events(SWARM, 3)), msgpack.packb({"event": "link_lost", "t": 9.0})),
+        (key(keys.rov_commands(SWARM, 3)), msgpack.packb({"command": "goto", "ok": False})),
         (key(keys.rov_cmd(SWARM, 3, keys.Command.VELOCITY)), msgpack.packb({"x": 0.5})),
         (key(keys.rov_cmd(SWARM, 3, keys.Command.ARM)), msgpack.packb({"arm": True})),
         (key(keys.simnet_events(SWARM)), msgpack.packb({"event": "rx_lost", "t": 1.0})),

@@ -12,7 +12,8 @@ what happened to the ROV's link, node and images on ``rov/<addr>/events``
 (``link_lost`` once no status came for the bound, ``link_restored`` with the next
 one, ``node_up`` when its node's liveliness token appears on a multi-hop scenario,
 whose masters watch them, ``recovered`` when a status says the ROV came back by its
-own recovery, ``image_dropped``).
+own recovery, ``image_dropped``), and each command answered with its reply on
+``rov/<addr>/commands``.
 ``rov/<addr>/cmd/<command>`` queries are carried out (:mod:`umci.agents.commands`)
 and answered.
 
@@ -270,16 +271,36 @@ class OperatorAgent:
             self._reply_error(query, f"internal error ({type(exc).__name__})")
 
     def _command(self, query: zenoh.Query, key: str, payload: bytes) -> None:
-        """On the loop: carry out the command and give its one reply."""
+        """On the loop: carry out the command, give its one reply, and say both on the
+        ROV's ``commands`` key."""
         try:
             reply = self._carry_out(key, payload)
         except CommandError as exc:
             self._reply_error(query, str(exc))
+            self._log_command(key, payload, {"ok": False, "error": str(exc)})
         except Exception as exc:  # a bug a payload found: the client still gets its answer
             self.refused.refuse("command_failed", f"{type(exc).__name__}: {exc}", error=exc)
-            self._reply_error(query, f"internal error ({type(exc).__name__})")
+            error = f"internal error ({type(exc).__name__})"
+            self._reply_error(query, error)
+            self._log_command(key, payload, {"ok": False, "error": error})
         else:
             self._reply(query, lambda: query.reply(query.key_expr, messages.pack(reply)))
+            self._log_command(key, payload, reply)
+
+    def _log_command(self, key: str, payload: bytes, reply: dict[str, object]) -> None:
+        """``rov/<addr>/commands``: the command, the payload as it came (bytes: it may be
+        anything) and the reply, for recorders (queries never reach subscribers). A key
+        with no address of this swarm's has no ROV to file it under, and is not said."""
+        parsed = keys.parse(key)
+        if parsed is None or parsed.addr is None or parsed.addr not in self.by_address:
+            return
+        command = parsed.command.value if parsed.command is not None else None
+        entry = {"command": command, "payload": payload, "reply": reply, "t": self.clock.now}
+        self.session.put(
+            keys.rov_commands(self.swarm, parsed.addr),
+            messages.pack(entry),
+            encoding=zenoh.Encoding(messages.MSGPACK),
+        )
 
     def _carry_out(self, key: str, payload: bytes) -> dict[str, object]:
         parsed = keys.parse(key)

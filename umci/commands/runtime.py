@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from umci import config
+from umci.errors import UmciError
 from umci.runtime.zsession import DEFAULT_ENDPOINT, ROUTER_ENDPOINT
 
 log = logging.getLogger("umci")
@@ -477,6 +478,12 @@ def register_swarm(subparsers: Any) -> None:
     swarm.add_argument(
         "--no-console", action="store_true", help="do not start the operator console"
     )
+    swarm.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.mcap",
+        help="record every sample of the swarm's keys into this MCAP file (umci record)",
+    )
     swarm.set_defaults(func=run_swarm)
 
 
@@ -490,8 +497,6 @@ def run_swarm(args: argparse.Namespace) -> int:
 
     command_started = process_started()
     if args.pack_processes is not None and (not args.pack or args.pack_processes < 1):
-        from umci.errors import UmciError
-
         raise UmciError(f"--pack-processes {args.pack_processes}: expected 1 or more, with --pack")
     packs = (args.pack_processes or os.cpu_count() or 1) if args.pack else 0
     logs = args.logs or Path(tempfile.mkdtemp(prefix="umci-swarm-"))
@@ -503,6 +508,8 @@ def run_swarm(args: argparse.Namespace) -> int:
     scenario = config.load_scenario(path)
     for warning in config.scenario_warnings(scenario):  # what umci config check says
         print(f"{path}: warning: {warning}", file=sys.stderr)
+    if args.record is not None and args.record.suffix != ".mcap":
+        raise UmciError(f"--record {args.record}: an MCAP file's name ends in .mcap")
     console = None if args.no_console else _console_url(args.console)
     stop = _stop_on_signals()
     swarm = Swarm(
@@ -514,6 +521,7 @@ def run_swarm(args: argparse.Namespace) -> int:
         pack=packs,
         command_started=command_started,
         console=console,
+        record=args.record,
     )
 
     def say(line: str) -> None:
@@ -550,7 +558,6 @@ def _console_url(listen: str) -> Any:
     import socket
 
     from umci.console.address import ConsoleAddress, parse_listen
-    from umci.errors import UmciError
 
     try:
         host, port = parse_listen(listen)

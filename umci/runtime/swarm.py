@@ -157,12 +157,14 @@ class Swarm:
         pack: int = 0,
         command_started: float | None = None,
         console: ConsoleAddress | None = None,
+        record: Path | None = None,
     ):
         """``pack``: run the simulated modems in one process (``umci pack``), the simulated
         vehicles in another and the nodes in ``pack`` (0: a process for each).
         ``command_started``: when the user's command began (monotonic; default now),
         what the report's ``first_status_s`` and ``first_image_s`` count from.
-        ``console``: where the operator console (``umci console``) listens; None: none."""
+        ``console``: where the operator console (``umci console``) listens; None: none.
+        ``record``: the MCAP file a recorder (``umci record``) writes everything to."""
         self.scenario = scenario
         self.endpoint = endpoint
         self.log_dir = log_dir
@@ -171,6 +173,14 @@ class Swarm:
         self.children = [
             Child("router", [*umci, "router", "--listen", endpoint], log_dir / "router.log")
         ]
+        if record is not None:  # right after the router: it hears the others start
+            self.children.append(
+                Child(
+                    "recorder",
+                    [*umci, "record", *common, "-o", str(record.resolve())],
+                    log_dir / "recorder.log",
+                )
+            )
         self.children.append(Child("simnet", [*umci, "simnet", *common], log_dir / "simnet.log"))
         packed: dict[str, list[str]] = {"--link": [], "--vehicle": []}
         for link in scenario.links:

@@ -7,6 +7,7 @@ needs the summary a clean stop writes; a killed recorder's file is read as a str
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -295,3 +296,86 @@ def test_a_replay_refuses_to_publish_into_a_live_swarm(zenoh_router: str, tmp_pa
     assert refused.returncode == 2
     assert f"swarm {SWARM} is live" in refused.stderr
     assert elsewhere.returncode == 0, elsewhere.stderr
+
+
+def _protobuf_class(schema: Any) -> Any:
+    """The message class an MCAP protobuf schema (a FileDescriptorSet) describes."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    files = list(descriptor_pb2.FileDescriptorSet.FromString(schema.data).file)
+    pool = descriptor_pool.DescriptorPool()
+    while files:  # dependencies first, whatever order the set lists them in
+        for proto in list(files):
+            if all(pool_has(pool, dep) for dep in proto.dependency):
+                pool.Add(proto)
+                files.remove(proto)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+
+
+def pool_has(pool: Any, name: str) -> bool:
+    try:
+        pool.FindFileByName(name)
+    except KeyError:
+        return False
+    return True
+
+
+def test_the_foxglove_channels_validate_against_their_schemas(
+    zenoh_router: str, tmp_path: Path
+) -> None:
+    import cv2
+    import numpy as np
+
+    out = tmp_path / "foxglove.mcap"
+    recorder = start_recorder(zenoh_router, out, "--swarm", SWARM)
+    ok, png = cv2.imencode(".png", np.full((24, 32), 128, np.uint8))
+    assert ok
+    msgpack_ = zenoh.Encoding(messages.MSGPACK)
+    image = {"sequence": 3, "complete": True, "debt": b"x", "png": bytes(png)}
+    true_pose = {"north_m": 2.0, "east_m": -1.0, "down_m": 3.0, "yaw_deg": 90.0}
+    status = {"x_m": 2.1, "y_m": -0.9, "z_m": 2.9, "heading_deg": 90, "armed": True}
+    samples = [
+        (keys.rov_image(SWARM, 1), image),
+        (keys.nav_pose(SWARM, "bluerov"), true_pose),
+        (keys.rov_status(SWARM, 1), status),
+        (keys.rov_orders(SWARM, 1), {"ticket": 4, "order": {"type": "goto"}, "state": "failed",
+                                     "reason": "timed out", "t": 1.0}),
+        (keys.rov_events(SWARM, 1), {"event": "link_lost", "silent_s": 9.5, "t": 2.0}),
+    ]  # fmt: skip
+    session = open_session(connect=[zenoh_router])
+    try:
+        for key, value in samples:
+            session.put(key, messages.pack(value), encoding=msgpack_,
+                        congestion_control=zenoh.CongestionControl.BLOCK)  # fmt: skip
+        time.sleep(1.0)
+    finally:
+        session.close()
+    stop(recorder)
+    decoded: dict[str, list[Any]] = defaultdict(list)
+    with out.open("rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            if not channel.topic.startswith("foxglove/"):
+                continue
+            if channel.message_encoding == "json":
+                assert schema is None
+                decoded[channel.topic].append(json.loads(message.data))
+            else:
+                assert channel.message_encoding == "protobuf"
+                assert schema is not None
+                assert schema.name.startswith("foxglove.")
+                decoded[channel.topic].append(_protobuf_class(schema).FromString(message.data))
+    (shown,) = decoded["foxglove/rov/1/image"]
+    assert (shown.format, shown.data, shown.frame_id) == ("png", bytes(png), "rov1")
+    (pose,) = decoded["foxglove/bluerov/pose"]
+    assert pose.frame_id == "ned"
+    assert (pose.pose.position.x, pose.pose.position.y, pose.pose.position.z) == (2.0, -1.0, 3.0)
+    assert pose.pose.orientation.z == pytest.approx(2**-0.5)  # 90 degrees about down
+    (said,) = decoded["foxglove/rov/1/pose"]
+    assert said.pose.position.x == pytest.approx(2.1)
+    assert {t.child_frame_id for t in decoded["foxglove/tf"]} == {"bluerov", "rov1"}
+    assert decoded["foxglove/rov/1/status"][0]["armed"] is True
+    assert decoded["foxglove/rov/1/orders"][0]["state"] == "failed"
+    logs = {entry.message.split()[0]: entry for entry in decoded["foxglove/log"]}
+    assert "timed out" in logs["order"].message
+    assert "link_lost" in logs
+    assert logs["link_lost"].name == "rov1"

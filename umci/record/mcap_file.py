@@ -3,7 +3,8 @@
 Each Zenoh key gets one channel, created the first time the key is heard: its
 ``message_encoding`` is ``msgpack`` for UMCI's structured payloads (``application/
 msgpack``) and ``application/octet-stream`` for frame bytes, its metadata the
-sample's Zenoh encoding and kind. A sample's attachment (the sender of a simulated
+sample's Zenoh encoding and kind (``foxglove`` for the channels written for
+Foxglove's panels, which are no key's). A sample's attachment (the sender of a simulated
 modem's frame) goes on a companion channel ``<key>/@attachment`` with the same log
 time and sequence, and a liveliness token's appearing or going on ``<key>`` with
 the kind ``liveliness`` and a payload of ``put`` or ``delete``.
@@ -22,7 +23,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message
@@ -30,6 +31,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from umci import __version__
+from umci.record.foxglove import FoxgloveTap
 
 #: The MCAP profile: none of the registered ones (ros1, ros2) fits Zenoh keys.
 PROFILE = "umci"
@@ -40,6 +42,8 @@ CHUNK_BYTES = 256 << 10
 #: The companion channel of a key's attachments.
 ATTACHMENT_SUFFIX = "/@attachment"
 MSGPACK = "application/msgpack"
+#: The kind of a channel written for Foxglove (:mod:`umci.record.foxglove`), not a key.
+DERIVED = "foxglove"
 
 
 @dataclass(frozen=True)
@@ -70,7 +74,10 @@ class RecordWriter:
         split_bytes: int | None = None,
         split_s: float | None = None,
         metadata: dict[str, str] | None = None,
+        foxglove: bool = True,
     ):
+        """``foxglove``: also write the channels Foxglove's panels read
+        (:mod:`umci.record.foxglove`)."""
         self.path = path
         self.split_bytes = split_bytes
         self.split_s = split_s
@@ -82,7 +89,9 @@ class RecordWriter:
         self._out: BinaryIO | None = None
         self._writer: Writer | None = None
         self._channels: dict[tuple[str, str, str], int] = {}
+        self._schemas: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
+        self._tap = FoxgloveTap(self._derived) if foxglove else None
         self._opened = 0.0
         self._flushed = 0.0
         self._open()
@@ -110,6 +119,7 @@ class RecordWriter:
         if self.metadata:
             self._writer.add_metadata("umci", self.metadata)
         self._channels.clear()
+        self._schemas.clear()
         self._sequence.clear()
         self.files.append(path)
         self._opened = self._flushed = time.monotonic()
@@ -123,6 +133,8 @@ class RecordWriter:
             key = sample.key + ATTACHMENT_SUFFIX
             companion = self._channel(key, "application/octet-stream", sample)
             self._add(companion, sample.log_time_ns, sample.attachment)
+        if self._tap is not None and sample.kind == "put":
+            self._tap.sample(sample.key, sample.payload, sample.log_time_ns)
         self.written += 1
         if self._full():
             self._rotate()
@@ -136,6 +148,25 @@ class RecordWriter:
             channel = self._writer.register_channel(key, encoding, 0, metadata)
             self._channels[ident] = channel
         return channel
+
+    def _derived(self, topic: str, schema: Any, data: bytes, log_time_ns: int) -> None:
+        """A Foxglove message: protobuf with its schema, or JSON when ``schema`` is None."""
+        assert self._writer is not None
+        ident = (topic, "derived", "")
+        channel = self._channels.get(ident)
+        if channel is None:
+            schema_id = 0
+            if schema is not None:
+                schema_id = self._schemas.get(schema.name, 0)
+                if not schema_id:
+                    schema_id = self._writer.register_schema(
+                        schema.name, schema.encoding, bytes(schema.data)
+                    )
+                    self._schemas[schema.name] = schema_id
+            encoding = "json" if schema is None else schema.encoding
+            channel = self._writer.register_channel(topic, encoding, schema_id, {"kind": DERIVED})
+            self._channels[ident] = channel
+        self._add(channel, log_time_ns, data)
 
     def _add(self, channel: int, log_time_ns: int, data: bytes) -> None:
         assert self._writer is not None

@@ -22,7 +22,7 @@ from pathlib import Path
 import zenoh
 
 from umci import keys
-from umci.record.mcap_file import MSGPACK, Recorded, read
+from umci.record.mcap_file import DERIVED, MSGPACK, Recorded, read
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,8 @@ class Replayer:
     def _publish(self, message: Recorded) -> None:
         key = rename(message.topic, self.swarm)
         kind = message.metadata.get("kind")
+        if kind == DERIVED:
+            return  # written for Foxglove from the samples, which go out themselves
         if kind == "liveliness":
             if message.data == b"put" and key not in self._tokens:
                 self._tokens[key] = self.session.liveliness().declare_token(key)

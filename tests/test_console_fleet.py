@@ -152,3 +152,26 @@ def test_a_status_before_the_autopilots_position_draws_no_track() -> None:
     fleet.on_sample(keys.rov_status("twinbot", 1), _status(x_m=0, y_m=0, z_m=0), 1.0)
     fleet.on_sample(keys.rov_status("twinbot", 1), _status(x_m=150.0, y_m=0.0, z_m=25.0), 2.0)
     assert fleet.snapshot(2.0)["rovs"]["relay"]["track"] == [[150.0, 0.0]]
+
+
+@pytest.mark.parametrize(
+    "text",
+    ['{"type": "command", "rov": [], "command": "goto"}',
+     '{"type": "command", "rov": "relay", "command": {"a": 1}}',
+     '{"type": "sticks", "rov": {"x": 1}}', "[" * 5000, "not json", '"a string"',
+     '{"type": "command", "rov": "relay", "command": "velocity", "args": {"x": 1}}',
+     '{"type": "sticks", "rov": "relay", "x": 0.5}', '{"type": "dance", "rov": "relay"}'],
+)  # fmt: skip
+def test_a_browsers_bad_message_gets_a_refusal_and_nothing_else(text: str) -> None:
+    """Each is answered with one error reply; none raises (which would drop the
+    browser's connection) or reaches the operator."""
+    from umci.console.server import Client, Console
+
+    console = Console(_fleet())
+    client = Client("c1", None)  # type: ignore[arg-type]  # replies only go to its queue
+    console.clients[client.id] = client
+    console._from_browser(client, text)
+    (reply,) = [json.loads(client.queue.get_nowait()) for _ in range(client.queue.qsize())]
+    assert reply["type"] == "reply"
+    assert reply["ok"] is False
+    assert reply["error"]

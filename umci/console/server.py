@@ -172,14 +172,14 @@ class Console:
     def _from_browser(self, client: Client, text: str) -> None:
         try:
             message = json.loads(text)
-        except ValueError:
+        except (ValueError, RecursionError):
             message = None
         if not isinstance(message, dict):
             self._refuse(client, None, "a message must be a JSON object")
             return
         kind, rov = message.get("type"), message.get("rov")
         ident = message.get("id") if isinstance(message.get("id"), int | str) else None
-        if rov not in self.fleet.rovs:
+        if not isinstance(rov, str) or rov not in self.fleet.rovs:
             self._refuse(client, ident, f"no ROV called {str(rov)[:40]!r} in {self.swarm}")
             return
         if kind == "command":
@@ -199,7 +199,7 @@ class Console:
         if name == keys.Command.VELOCITY.value:
             self._refuse(client, ident, "sticks go through take_control and sticks messages")
             return
-        if name not in commands:
+        if not isinstance(name, str) or name not in commands:
             self._refuse(client, ident, f"unknown command {str(name)[:40]!r}")
             return
         if args is None:

@@ -104,29 +104,33 @@ def main() -> None:
     )  # fmt: skip
     assert recorder.stdout is not None
     recorder.stdout.readline()  # it listens
-    session = open_session(connect=[endpoint])
-    publishers = [
-        session.declare_publisher(f"umci/bench/rov/{k + 1}/status",
-                                  encoding=zenoh.Encoding(messages.MSGPACK),
-                                  congestion_control=zenoh.CongestionControl.BLOCK)
-        for k in range(10)
-    ]  # fmt: skip
-    payload = messages.pack({"pad": "x" * 93})
-    assert len(payload) == 100
-    cpu0 = cpu_seconds(recorder.pid)
-    started = time.monotonic()
-    for i in range(args.samples):
-        due = started + i / args.rate
-        if (wait := due - time.monotonic()) > 0:
-            time.sleep(wait)
-        publishers[i % 10].put(payload)
-    sent_s = time.monotonic() - started
-    time.sleep(2.0)
-    cpu = (cpu_seconds(recorder.pid) - cpu0) / ((time.monotonic() - started) * 2)
-    session.close()
-    recorder.send_signal(signal.SIGINT)
-    recorder.communicate(timeout=60)
-    router.close()
+    try:
+        session = open_session(connect=[endpoint])
+        publishers = [
+            session.declare_publisher(f"umci/bench/rov/{k + 1}/status",
+                                      encoding=zenoh.Encoding(messages.MSGPACK),
+                                      congestion_control=zenoh.CongestionControl.BLOCK)
+            for k in range(10)
+        ]  # fmt: skip
+        payload = messages.pack({"pad": "x" * 93})
+        assert len(payload) == 100
+        cpu0 = cpu_seconds(recorder.pid)
+        started = time.monotonic()
+        for i in range(args.samples):
+            due = started + i / args.rate
+            if (wait := due - time.monotonic()) > 0:
+                time.sleep(wait)
+            publishers[i % 10].put(payload)
+        sent_s = time.monotonic() - started
+        time.sleep(2.0)
+        cpu = (cpu_seconds(recorder.pid) - cpu0) / ((time.monotonic() - started) * 2)
+        session.close()
+        recorder.send_signal(signal.SIGINT)
+        recorder.communicate(timeout=60)
+        router.close()
+    finally:
+        if recorder.poll() is None:  # this script failed: the recorder must not outlive it
+            recorder.kill()
     with out.open("rb") as f:
         recorded = sum(  # the samples' own channels, not those written for Foxglove
             1

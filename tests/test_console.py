@@ -10,6 +10,7 @@ vehicle did is read from the vehicle-sim's true pose (``nav/pose``).
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -304,9 +305,18 @@ def _moved(site: Site, since: float) -> float:
     if len(after) < 2:
         return 0.0
     first, last = after[0], after[-1]
-    return float(
-        ((last["north_m"] - first["north_m"]) ** 2 + (last["east_m"] - first["east_m"]) ** 2) ** 0.5
-    )
+    return math.hypot(last["north_m"] - first["north_m"], last["east_m"] - first["east_m"])
+
+
+def _speed(site: Site, since: float) -> float:
+    """The vehicle's mean speed (m/s) over its poses since ``since`` (monotonic): the
+    vehicle-sim publishes its pose every 0.5 s."""
+    with site._lock:
+        after = [(t, pose) for t, pose in site.poses if t >= since]
+    assert len(after) >= 3, after
+    (t0, first), (t1, last) = after[0], after[-1]
+    distance = math.hypot(last["north_m"] - first["north_m"], last["east_m"] - first["east_m"])
+    return distance / (t1 - t0)
 
 
 def _neutral_after(site: Site, released: float) -> float:
@@ -341,15 +351,17 @@ def test_gamepad_teleop_has_a_deadman_and_goes_neutral_on_release_hide_and_close
     pushed = time.monotonic()
     assert wait_for(lambda: _moved(site, pushed) > 0.3, timeout=20)
     # Released: neutral within one poll interval, and the vehicle slows down (the
-    # water's drag stops it; depth hold keeps only its depth).
-    pushing_speed = _moved(site, pushed) / (time.monotonic() - pushed)
+    # water's drag stops it; depth hold keeps only its depth): still pushed, its speed
+    # would hold or grow.
+    time.sleep(2.0)
+    at_release = _speed(site, time.monotonic() - 2.0)
     released = time.time()
     _deadman(page, False, forward=1.0)
     assert _neutral_after(site, released) <= interval
     time.sleep(3.0)
     resting = time.monotonic()
     time.sleep(2.0)
-    assert _moved(site, resting) / 2.0 < 0.25 * pushing_speed
+    assert _speed(site, resting) < 0.5 * at_release
     # The tab hidden with the deadman held: neutral at once.
     _deadman(page, True, forward=1.0)
     assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == 1.0, timeout=5)

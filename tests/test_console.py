@@ -290,6 +290,12 @@ window.dispatchEvent(new Event('gamepadconnected'));
 """
 
 
+#: Half a stick forward: at full stick the vehicle-sim makes about 1 m/s, and a few
+#: pushes away from the operator took it out of the S100's 5 m, where its link-loss
+#: recovery drives it back on its own (GUIDED), which is not what this test looks at.
+HALF = 0.5
+
+
 def _deadman(page: Any, held: bool, forward: float = 0.0) -> None:
     page.evaluate(
         f"window.__pad.buttons[5] = {{pressed: {json.dumps(held)}, touched: false, "
@@ -337,34 +343,39 @@ def test_gamepad_teleop_has_a_deadman_and_goes_neutral_on_release_hide_and_close
 ) -> None:
     page = _on_the_rov(site, browser)
     _ready_to_fly(page, site)
+    # Facing the operator: forward then keeps the ROV within the S100's 5 m through
+    # the test's pushes, so that its own link-loss recovery never takes over.
+    reply = page.evaluate(f"window.umci.command('{ROV}', 'keep_heading', {{heading_deg: 180}})")
+    assert reply["ok"], reply
+    assert wait_for(lambda: abs(site.pose()["yaw_deg"] % 360 - 180) < 10, timeout=30)
     interval = site.rov()["status"]["interval_typical_s"]
     page.evaluate(PAD)
     page.locator("#take-control").click()
     assert wait_for(lambda: site.rov()["owner"] is not None, timeout=5)
     # Sticks without the deadman do nothing.
-    _deadman(page, False, forward=1.0)
+    _deadman(page, False, forward=HALF)
     time.sleep(1.5)
     assert not (site.rov()["sticks"] or {}).get("x")
-    # Deadman held, full forward: the vehicle-sim moves.
-    _deadman(page, True, forward=1.0)
-    assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == 1.0, timeout=5)
+    # Deadman held, half forward: the vehicle-sim moves.
+    _deadman(page, True, forward=HALF)
+    assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == HALF, timeout=5)
     pushed = time.monotonic()
     assert wait_for(lambda: _moved(site, pushed) > 0.3, timeout=20)
     # Released: neutral within one poll interval, and the vehicle slows down (the
     # water's drag stops it; depth hold keeps only its depth): still pushed, its speed
     # would hold or grow.
-    time.sleep(2.0)
-    at_release = _speed(site, time.monotonic() - 2.0)
+    time.sleep(1.5)
+    at_release = _speed(site, time.monotonic() - 1.5)
     released = time.time()
-    _deadman(page, False, forward=1.0)
+    _deadman(page, False, forward=HALF)
     assert _neutral_after(site, released) <= interval
     time.sleep(3.0)
     resting = time.monotonic()
     time.sleep(2.0)
     assert _speed(site, resting) < 0.5 * at_release
     # The tab hidden with the deadman held: neutral at once.
-    _deadman(page, True, forward=1.0)
-    assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == 1.0, timeout=5)
+    _deadman(page, True, forward=HALF)
+    assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == HALF, timeout=5)
     hidden = time.time()
     page.evaluate(
         "Object.defineProperty(document, 'visibilityState', "
@@ -380,8 +391,8 @@ def test_gamepad_teleop_has_a_deadman_and_goes_neutral_on_release_hide_and_close
         "document.dispatchEvent(new Event('visibilitychange'));"
     )
     # A second tab takes control: the first is told, and its sticks no longer count.
-    _deadman(page, True, forward=1.0)
-    assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == 1.0, timeout=5)
+    _deadman(page, True, forward=HALF)
+    assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == HALF, timeout=5)
     other = open_console(browser, site.url)
     other.locator(f".card[data-rov='{ROV}']").click()
     taken = time.time()
@@ -395,8 +406,8 @@ def test_gamepad_teleop_has_a_deadman_and_goes_neutral_on_release_hide_and_close
     assert not (site.rov()["sticks"] or {}).get("x")
     # The pilot's tab closes with the deadman held: the server makes the sticks neutral.
     other.evaluate(PAD)
-    _deadman(other, True, forward=1.0)
-    assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == 1.0, timeout=5)
+    _deadman(other, True, forward=HALF)
+    assert wait_for(lambda: (site.rov()["sticks"] or {}).get("x") == HALF, timeout=5)
     closed = time.time()
     other.context.close()
     assert _neutral_after(site, closed) <= interval

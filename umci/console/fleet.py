@@ -173,6 +173,12 @@ class Fleet:
         self.alerts: deque[dict[str, Any]] = deque(maxlen=ALERTS)
         self._states: dict[str, dict[str, Any]] = {link.name: {} for link in scenario.links}
         self._stats: dict[str, list[dict[str, Any]]] = {}
+        self._handlers = {
+            keys.KeyKind.ROV_STATUS: self._status,
+            keys.KeyKind.ROV_IMAGE: self._image,
+            keys.KeyKind.ROV_ORDERS: self._order,
+            keys.KeyKind.ROV_EVENTS: self._event,
+        }
         #: Samples refused, by kind (a payload that is not a msgpack map, one too large).
         self.refused: Counter[str] = Counter()
 
@@ -193,13 +199,7 @@ class Fleet:
         name = self._by_address.get(parsed.addr if parsed.addr is not None else -1)
         if name is None:
             return []
-        handlers = {
-            keys.KeyKind.ROV_STATUS: self._status,
-            keys.KeyKind.ROV_IMAGE: self._image,
-            keys.KeyKind.ROV_ORDERS: self._order,
-            keys.KeyKind.ROV_EVENTS: self._event,
-        }
-        handler = handlers.get(parsed.kind)
+        handler = self._handlers.get(parsed.kind)
         if handler is None:
             return []
         try:

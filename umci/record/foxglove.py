@@ -36,6 +36,11 @@ from umci.runtime import messages
 
 #: The local frame every pose is in: metres north, east and down of the scenario's origin.
 FRAME = "ned"
+#: The kinds of key whose samples give Foxglove messages.
+SOURCES = frozenset({
+    keys.KeyKind.ROV_IMAGE, keys.KeyKind.POSE, keys.KeyKind.ROV_STATUS,
+    keys.KeyKind.ROV_ORDERS, keys.KeyKind.ROV_EVENTS,
+})  # fmt: skip
 #: Events that are warnings in the log panel (the others are information).
 WARNINGS = frozenset({"link_lost", "recovered"})
 
@@ -68,11 +73,7 @@ class FoxgloveTap:
         if parsed is None:
             return
         kind = parsed.kind
-        wanted = {
-            keys.KeyKind.ROV_IMAGE, keys.KeyKind.POSE, keys.KeyKind.ROV_STATUS,
-            keys.KeyKind.ROV_ORDERS, keys.KeyKind.ROV_EVENTS,
-        }  # fmt: skip
-        if kind not in wanted:
+        if kind not in SOURCES:
             return
         try:
             value = messages.unpack(payload)

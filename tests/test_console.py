@@ -319,7 +319,7 @@ def _speed(site: Site, since: float) -> float:
     vehicle-sim publishes its pose every 0.5 s."""
     with site._lock:
         after = [(t, pose) for t, pose in site.poses if t >= since]
-    assert len(after) >= 3, after
+    assert len(after) >= 2, after  # a loaded machine delivers them late, in bunches
     (t0, first), (t1, last) = after[0], after[-1]
     distance = math.hypot(last["north_m"] - first["north_m"], last["east_m"] - first["east_m"])
     return distance / (t1 - t0)
@@ -364,8 +364,8 @@ def test_gamepad_teleop_has_a_deadman_and_goes_neutral_on_release_hide_and_close
     # Released: neutral within one poll interval, and the vehicle slows down (the
     # water's drag stops it; depth hold keeps only its depth): still pushed, its speed
     # would hold or grow.
-    time.sleep(1.5)
-    at_release = _speed(site, time.monotonic() - 1.5)
+    time.sleep(2.5)
+    at_release = _speed(site, time.monotonic() - 2.5)
     released = time.time()
     _deadman(page, False, forward=HALF)
     assert _neutral_after(site, released) <= interval

@@ -19,6 +19,7 @@ bitplane-coded coefficients (:mod:`umci.codecs.bitplane`) of a CDF 9/7 transform
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 
 import cv2
@@ -386,8 +387,21 @@ def warm_up(
     alone on two cores; :func:`umci.codecs.compiled.compile_in_parallel`). ``compile`` False:
     never compile here, wait for another process to have compiled them.
     """
-    cold = compiled.compile_in_parallel if parallel else None
-    return compiled.once(_exercise, report, cold=cold, compile=compile)
+    with _WARMING:
+        if _warm_here.is_set():
+            return False
+        cold = compiled.compile_in_parallel if parallel else None
+        compiled_here = compiled.once(_exercise, report, cold=cold, compile=compile)
+        _warm_here.set()
+        return compiled_here
+
+
+#: Held while this process loads the kernels; ``_warm_here`` is set once it has. The
+#: ROV agents of a pack each warm up in a thread of their own at the same time: the
+#: first loads the kernels, the others wait and return (each loading them again cost
+#: 0.4 to 1.3 s of CPU, when the pack's first statuses were due).
+_WARMING = threading.Lock()
+_warm_here = threading.Event()
 
 
 def warm_up_image() -> np.ndarray:

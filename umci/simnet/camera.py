@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from pathlib import Path
 
 import cv2
@@ -67,8 +68,7 @@ class SeabedCamera:
         self.width, self.height = width, height
         self.seabed_depth_m = seabed_depth_m
         self._tan_half_fov = math.tan(math.radians(fov_deg) / 2)
-        floor = generated_seabed(seed, size) if photos is None else photo_seabed(photos, seed, size)
-        self._levels = _pyramid(floor)
+        self._levels = seabed_levels(seed, size, photos)
 
     @property
     def floor(self) -> np.ndarray:
@@ -120,13 +120,33 @@ class SeabedCamera:
         """Nothing to release (the camera protocol's; a real camera stops its reader)."""
 
 
-@functools.lru_cache(maxsize=4)
-def generated_seabed(seed: int, size: int = FLOOR_PIXELS) -> np.ndarray:
-    """A seeded texture of relief at four scales that wraps seamlessly, BGR, blue-green.
+#: Held while a seabed is built: see :func:`seabed_levels`.
+_BUILDING = threading.Lock()
 
-    Cached (like :func:`photo_seabed`): the ROVs of one world share the seabed and
-    its 12 MB.
+
+def seabed_levels(seed: int, size: int, photos: Path | None) -> tuple[np.ndarray, ...]:
+    """The seabed's pyramid (read-only), built once per process and shared.
+
+    The ROVs of one world see one seabed: the cameras share its ~16 MB. ``lru_cache``
+    alone lets threads that ask at once each build it (a pack's seven ROV agents start
+    together, and seven builds of 0.25 s of CPU each delayed their first statuses), so
+    one thread builds while the others wait for it.
     """
+    with _BUILDING:
+        return _levels(seed, size, photos)
+
+
+@functools.lru_cache(maxsize=4)
+def _levels(seed: int, size: int, photos: Path | None) -> tuple[np.ndarray, ...]:
+    floor = generated_seabed(seed, size) if photos is None else photo_seabed(photos, seed, size)
+    levels = _pyramid(floor)
+    for level in levels:
+        level.flags.writeable = False
+    return tuple(levels)
+
+
+def generated_seabed(seed: int, size: int = FLOOR_PIXELS) -> np.ndarray:
+    """A seeded texture of relief at four scales that wraps seamlessly, BGR, blue-green."""
     rng = np.random.default_rng(seed)
     relief = np.zeros((size, size), np.float32)
     for cells, weight in ((8, 60.0), (32, 25.0), (128, 12.0), (size, 6.0)):
@@ -156,7 +176,6 @@ def _periodic_noise(rng: np.random.Generator, cells: int, size: int) -> np.ndarr
     return up[2 * factor : 2 * factor + size, 2 * factor : 2 * factor + size]
 
 
-@functools.lru_cache(maxsize=4)
 def photo_seabed(directory: Path, seed: int, size: int = FLOOR_PIXELS) -> np.ndarray:
     """A mosaic of the photographs in ``directory``: a square grid of square tiles.
 

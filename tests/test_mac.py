@@ -229,3 +229,25 @@ def test_a_flow_never_served_goes_before_those_served() -> None:
     queues.push(7, b"status7")
     # 5, 9 and 7 were never served (they go in the order they came), then 3.
     assert [queues.pop() for _ in range(5)] == [b"img5a", b"status9", b"status7", b"img3b", None]
+
+
+def test_a_relay_sends_first_frames_alone_with_its_own() -> None:
+    # A relay (address 1) forwarding ROV 3's images hears ROVs 7 and 9 for the first
+    # time: its next reply carries their first frames and one of its own, not a
+    # trunk's worth of 3's image behind them; the reply after that is as before.
+    queues = FlowQueues(first_frames_alone=1)
+    for flow, frame in ((1, b"own-a"), (3, b"img3a")):
+        queues.push(flow, frame)
+    assert queues.pop_fitting(100) == [b"own-a", b"img3a"]
+    for flow, frame in ((3, b"img3b"), (3, b"img3c"), (1, b"own-b"), (1, b"own-c")):
+        queues.push(flow, frame)
+    queues.push(9, b"first9")
+    queues.push(7, b"first7")
+    queues.push(9, b"second9")
+    assert queues.pop_fitting(100) == [b"first9", b"first7", b"own-b"]
+    assert queues.pop_fitting(100) == [b"img3b", b"second9", b"own-c", b"img3c"]
+    # Without the rule, the same queues fill the budget round-robin.
+    plain = FlowQueues()
+    for flow, frame in ((1, b"own-a"), (3, b"img3a"), (3, b"img3b"), (9, b"first9")):
+        plain.push(flow, frame)
+    assert plain.pop_fitting(100) == [b"own-a", b"img3a", b"first9", b"img3b"]

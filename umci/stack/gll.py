@@ -21,10 +21,14 @@ DEFAULT_PER_FLOW = 8
 class FlowQueues:
     """The frames waiting for one link, one bounded FIFO per flow."""
 
-    def __init__(self, per_flow: int = DEFAULT_PER_FLOW):
+    def __init__(self, per_flow: int = DEFAULT_PER_FLOW, *, first_frames_alone: int | None = None):
         if per_flow < 1:
             raise ValueError(f"per_flow must be at least 1, not {per_flow}")
         self.per_flow = per_flow
+        #: A relay's own flow (its address): a transmission that carries never-served
+        #: flows' first frames carries only those and one of this flow's (see
+        #: :meth:`pop_fitting`). None: no such rule.
+        self.first_frames_alone = first_frames_alone
         #: Frames dropped because their flow's FIFO was full (the oldest go first).
         self.dropped = 0
         #: Frames replaced by a newer one of the same flow (see supersede).
@@ -87,6 +91,17 @@ class FlowQueues:
                     return True
         return False
 
+    def _fresh_turn(self, own: int | None) -> Iterator[tuple[int, deque[bytes]]]:
+        """The never-served flows, then the relay's own (``own``, None once taken)."""
+        yield from self._unserved.items()
+        if own is not None and own in self._flows:
+            yield own, self._flows[own]
+
+    def _has_unserved(self, flows: Container[int] | None) -> bool:
+        return any(
+            queue and (flows is None or flow in flows) for flow, queue in self._unserved.items()
+        )
+
     def pop(self, flows: Container[int] | None = None) -> bytes | None:
         """The next frame of the first flow in turn among ``flows`` (None: any)."""
         for flow, queue in self._in_turn():
@@ -102,17 +117,30 @@ class FlowQueues:
 
         The first frame is taken even if it alone exceeds ``budget``, so no frame waits
         forever; a flow whose next frame does not fit is passed over for this one.
+
+        With ``first_frames_alone`` (a relay's up-link, which names its own flow), when
+        a never-served flow has a frame the transmission carries only never-served
+        flows' first frames and the relay's own next one. A modem delivers a packet
+        whole, so a ROV's first status packed with a trunk's worth of other ROVs' image
+        data reaches the operator only once all of it has crossed (3.6 s for 727 bytes
+        on FLEET14's acoustic trunk, where its 133 bytes of first statuses take 0.7 s).
+        It costs the other ROVs one reply, once per flow in the relay's life; the
+        relay's own status keeps its pace.
         """
         out: list[bytes] = []
         left = budget
+        own = self.first_frames_alone
+        fresh_only = own is not None and self._has_unserved(flows)
         while True:
-            for flow, queue in self._in_turn():
+            for flow, queue in self._fresh_turn(own) if fresh_only else self._in_turn():
                 wanted = queue and (flows is None or flow in flows)
                 if wanted and (not out or len(queue[0]) <= left):
                     frame = queue.popleft()
                     self._served(flow)
                     out.append(frame)
                     left -= len(frame)
+                    if flow == own:
+                        own = None  # one of its frames, not a trunk's worth
                     break
             else:
                 return out

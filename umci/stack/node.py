@@ -78,7 +78,7 @@ class NodeStack:
         parent = scenario.parent(name)
         self.up: str | None = None if parent is None else parent[1]
         self.parent_address = None if parent is None else scenario.node(parent[0]).address
-        self.up_queue = FlowQueues()
+        self.up_queue = FlowQueues(first_frames_alone=self.address)
         #: What one reply to the parent may carry (that link master's reply budget).
         self.up_budget = (
             0 if parent is None else plan.master(scenario.link(parent[1])).reply_bytes_max

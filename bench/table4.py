@@ -2,47 +2,77 @@
 
     python bench/table4.py [--duration 3600] [--seed 1]
 
-For BER 0 and 0.07 %, runs MERBOTS (one operator, one BlueROV, one S100 link) with
-the teleop script (the paper's conditions) under the ``paper`` and ``default``
-profiles, and prints each Table 4 figure: the paper's value, the paper profile's
-(with its difference) and the default profile's; then image goodput and how many
-times faster than real time each run was; then target 2 of the protocol-core issue
-at BER 0.07 % (default against paper: goodput, cycle, operator->ROV delay) and the
-bulk script (image bursts) as a fraction of the link's bit rate.
+First the paper's experiment as the table measured it: ``deploy/merbots-paper.yaml``
+(the S100's bit errors in bursts) with the paper script (an order in every operator
+PDU) in the ``paper`` profile, at BER 0 and 0.07 %: each Table 4 figure, the
+paper's value, ours and the difference, and beside them the same with independent
+bit errors (``deploy/merbots.yaml``, whose modem is the same but for the bursts).
+Then, for BER 0 and 0.07 %, MERBOTS (one operator, one BlueROV, one S100 link) with
+the teleop script (sticks, no orders) under the ``paper`` and ``default`` profiles:
+each figure, the paper profile's (with its difference) and the default profile's;
+then image goodput and how many times faster than real time each run was; then
+target 2 of the protocol-core issue at BER 0.07 % (default against paper: goodput,
+cycle, operator->ROV delay) and the bulk script (image bursts) as a fraction of the
+link's bit rate.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from umci import config
+from umci.report.paper import TABLE4
 from umci.simnet.world import SimOptions, simulate
 
+DEPLOY = Path(__file__).resolve().parent.parent / "deploy"
+
 #: Table 4 of the paper (Centelles et al., 2020): (BER, direction, figure) -> value.
-PAPER = {
-    (0.0, "rov", "throughput_bps"): 720.0,
-    (0.0, "rov", "delay_ms_mean"): 333.0,
-    (0.0, "rov", "jitter_ms"): 12.8,
-    (0.0, "rov", "iat_ms_mean"): 640.0,
-    (0.0, "rov", "iat_ms_std"): 16.0,
-    (0.0, "op", "throughput_bps"): 200.0,
-    (0.0, "op", "delay_ms_mean"): 159.0,
-    (0.0, "op", "jitter_ms"): 10.0,
-    (0.0007, "rov", "throughput_bps"): 410.0,
-    (0.0007, "rov", "iat_ms_mean"): 727.0,
-    (0.0007, "rov", "iat_ms_std"): 158.0,
-    (0.0007, "op", "throughput_bps"): 180.0,
-}
+PAPER = TABLE4
 LINKS = {"rov": "bluerov->operator", "op": "operator->bluerov"}
+#: How close to the paper's a figure must be (issue 15).
+TOLERANCE = 0.15
 
 
 def run(
-    profile: str, ber: float, duration: float, seed: int, script: str = "teleop"
+    profile: str,
+    ber: float,
+    duration: float,
+    seed: int,
+    script: str = "teleop",
+    scenario: str = "merbots.yaml",
 ) -> dict[str, Any]:
-    scenario = config.load_packaged("merbots")
     options = SimOptions(duration_s=duration, seed=seed, profile=profile, ber=ber, script=script)
-    return simulate(scenario, options)
+    return simulate(config.load_scenario(DEPLOY / scenario), options)
+
+
+def paper_experiment(duration: float, seed: int) -> None:
+    """Table 4 against deploy/merbots-paper.yaml and the paper script, side by side."""
+    runs = {
+        (name, ber): run("paper", ber, duration, seed, "paper", name)
+        for name in ("merbots-paper.yaml", "merbots.yaml")
+        for ber in (0.0, 0.0007)
+    }
+    print("Paper profile, paper script: deploy/merbots-paper.yaml (bursts) and, for")
+    print("comparison, deploy/merbots.yaml (the same S100 with independent bit errors)")
+    print()
+    print("| BER | figure | paper (Table 4) | ours | diff | independent errors | diff |")
+    print("|---|---|---|---|---|---|---|")
+    within = 0
+    for (ber, side, figure), expected in PAPER.items():
+        link = LINKS[side]
+        ours = runs["merbots-paper.yaml", ber]["links"][link][figure]
+        iid = runs["merbots.yaml", ber]["links"][link][figure]
+        diff = (ours - expected) / expected
+        within += abs(diff) <= TOLERANCE
+        print(
+            f"| {ber:.2%} | {link} {figure} | {expected:g} | {ours:g} | {diff:+.1%} | "
+            f"{iid:g} | {(iid - expected) / expected:+.1%} |"
+        )
+    print()
+    print(f"{within} of {len(PAPER)} figures within {TOLERANCE:.0%} of the paper's")
+    print()
 
 
 def main() -> None:
@@ -50,6 +80,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=3600.0, help="virtual seconds per run")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
+    paper_experiment(args.duration, args.seed)
     reports = {
         (p, ber): run(p, ber, args.duration, args.seed)
         for p in ("paper", "default")

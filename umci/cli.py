@@ -19,6 +19,7 @@ from umci.commands import frame as frame_cmd
 from umci.commands import pack as pack_cmd
 from umci.commands import record as record_cmd
 from umci.commands import replay as replay_cmd
+from umci.commands import report as report_cmd
 from umci.commands import runtime as runtime_cmd
 from umci.commands import sim as sim_cmd
 from umci.commands import vehicle as vehicle_cmd
@@ -38,6 +39,7 @@ _COMMANDS = (
     console_cmd,
     record_cmd,
     replay_cmd,
+    report_cmd,
 )
 
 

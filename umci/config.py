@@ -143,13 +143,88 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
+class GilbertElliott(_Model):
+    """Bit errors in bursts: the two-state channel of Gilbert (1960) and Elliott (1963).
+
+    The channel a receiver hears is, at each bit, in a good state or a bad one, and
+    moves between them as a Markov chain, one step per bit period: from good to bad
+    with probability p, from bad back to good with probability r. A bit is wrong
+    with probability ``good_ber`` in the good state (Elliott's addition; Gilbert's
+    good state was error-free) and ``bad_ber`` in the bad one. A burst is one stay in
+    the bad state: it lasts 1/r bits on average (``mean_burst_bits``), and holds
+    ``bad_ber`` x 1/r errors on average.
+
+    The modem's ``ber`` is the long-run rate, the one a long measurement sees:
+    ber = pi x bad_ber + (1 - pi) x good_ber, with pi = p / (p + r) the share of time
+    in the bad state. So a scenario states the rate (and ``umci sim --ber`` changes
+    it) in the same terms for both error models, and the chain follows from it:
+    r = 1 / mean_burst_bits, pi = (ber - good_ber) / (bad_ber - good_ber),
+    p = r x pi / (1 - pi). A rate below ``good_ber`` or above what bursts of that
+    length can give (pi at most L / (L + 1), where p reaches 1) has no chain.
+    """
+
+    #: Mean length of a burst (a stay in the bad state), in bits; at least one.
+    mean_burst_bits: Annotated[float, BeforeValidator(_not_a_flag), Field(ge=1)]
+    #: Probability that a bit is wrong in the bad state: 0.5 is a receiver that has
+    #: lost the signal and reads noise.
+    bad_ber: Annotated[float, BeforeValidator(_not_a_flag), Field(gt=0, le=1)] = 0.5
+    #: Probability that a bit is wrong in the good state (0: Gilbert's model).
+    good_ber: Annotated[float, BeforeValidator(_not_a_flag), Field(ge=0, lt=1)] = 0.0
+
+    @model_validator(mode="after")
+    def _bad_is_worse(self) -> GilbertElliott:
+        """The bad state must err more: else a burst is no burst, and with equal rates
+        the long-run rate would fix no share of bad time."""
+        if self.good_ber >= self.bad_ber:
+            raise _LocatedError(
+                f"good_ber must be below bad_ber ({self.bad_ber:g}): the bad state is the "
+                "one that errs more",
+                ("good_ber",),
+                self.good_ber,
+            )
+        return self
+
+    @property
+    def max_ber(self) -> float:
+        """The highest long-run rate: the bad state for L / (L + 1) of the time (p = 1)."""
+        length = self.mean_burst_bits
+        return self.good_ber + (self.bad_ber - self.good_ber) * length / (length + 1)
+
+    def refusal(self, ber: float) -> str | None:
+        """Why no chain of these bursts has the long-run rate ``ber``, or None if one has."""
+        if ber < self.good_ber:
+            return (
+                f"a bit error rate of {ber:g} is below good_ber ({self.good_ber:g}): "
+                "the good state alone errs more often"
+            )
+        if ber > self.max_ber:
+            return (
+                f"a bit error rate of {ber:g} is more than bursts of "
+                f"{self.mean_burst_bits:g} bits at bad_ber {self.bad_ber:g} can give: at most "
+                f"{self.max_ber:.6g} (bad_ber for L / (L + 1) of the time, L = mean_burst_bits)"
+            )
+        return None
+
+    def transitions(self, ber: float) -> tuple[float, float]:
+        """(p, r): the per-bit probabilities of entering and of leaving the bad state
+        that give the long-run rate ``ber``. A rate without a chain (a distance where
+        an expression leaves the window :meth:`refusal` describes) gets its nearest
+        end: no bad state below ``good_ber``, p = 1 above :attr:`max_ber`."""
+        leave = 1.0 / self.mean_burst_bits
+        share = (ber - self.good_ber) / (self.bad_ber - self.good_ber)
+        share = min(max(share, 0.0), 1.0 / (1.0 + leave))
+        return min(leave * share / (1.0 - share), 1.0), leave
+
+
 class ModemModel(_Model):
     """The channel model of one kind of modem, as the simulator and the GLL use it.
 
     The fields follow the original simulator's custom device and channel
     (``reference/original-umci.md`` §5.2): airtime from the bit rate, a fixed
     intrinsic delay before each transmission, jitter, propagation time per metre,
-    a range window outside which nothing is received, and a bit error rate.
+    a range window outside which nothing is received, and a bit error rate, whose
+    errors fall independently of each other (the original's model) or in bursts
+    (``bursts``).
     """
 
     medium: Medium
@@ -159,8 +234,12 @@ class ModemModel(_Model):
     propagation_ms_per_m: NonNegativeFloat
     min_range_m: NonNegativeFloat = 0.0
     max_range_m: PositiveFloat
-    #: A constant in [0, 1] or an expression of the distance ``m`` in metres.
+    #: A constant in [0, 1] or an expression of the distance ``m`` in metres: the
+    #: long-run bit error rate, whichever way the errors fall.
     ber: float | str = 0.0
+    #: None: bit errors independent of each other, as the original simulator drew
+    #: them; else they come in bursts, from a Gilbert-Elliott channel.
+    bursts: GilbertElliott | None = None
     #: 2048 B is the original simulator's default TX FIFO.
     tx_fifo_bytes: PositiveInt = 2048
     half_duplex: Flag = True
@@ -244,6 +323,10 @@ class ModemModel(_Model):
                     ("ber",),
                     self.ber,
                 )
+            refusal = None if self.bursts is None else self.bursts.refusal(rate)
+            if refusal is not None:
+                where = f" (at m = {distance:g})" if isinstance(self.ber, str) else ""
+                raise _LocatedError(refusal + where, ("ber",), self.ber)
         return self
 
     def ber_function(self) -> Callable[[float], float]:

@@ -13,7 +13,9 @@ what happened to the ROV's link, node and images on ``rov/<addr>/events``
 one, ``node_up`` when its node's liveliness token appears on a multi-hop scenario,
 whose masters watch them, ``recovered`` when a status says the ROV came back by its
 own recovery, ``image_dropped``), and each command answered with its reply on
-``rov/<addr>/commands``.
+``rov/<addr>/commands``. Those payloads are built by
+:mod:`umci.runtime.operator_feed`, which the simulator's record uses too; this
+module does their I/O.
 ``rov/<addr>/cmd/<command>`` queries are carried out (:mod:`umci.agents.commands`)
 and answered.
 
@@ -41,29 +43,29 @@ from umci import keys
 from umci.agents.commands import MAX_PAYLOAD_BYTES, CommandError, apply, parse_payload
 from umci.agents.image_worker import Image, ImageRenderer, largest_camera
 from umci.agents.node import NodeLinks
-from umci.frame_json import order_to_json, status_to_json
 from umci.runtime import messages
+from umci.runtime.operator_feed import (
+    LINK_WATCH_S,
+    OperatorFeed,
+    Publication,
+    image_payload,
+)
 from umci.runtime.untrusted import Handoff, Refusals
 from umci.stack.clock import Cancellable
 from umci.stack.cycle import OperatorCycle
 from umci.stack.operator_session import (
     ImageDelivered,
-    ImageDropped,
     ImageProgress,
     OperatorEvent,
     OperatorParams,
     OperatorSession,
     OrderUpdate,
-    StatusReceived,
 )
 from umci.stack.plan import Plan
 from umci.stack.poller import OperatorPoller
 from umci.stack.profile import Profile
 
 log = logging.getLogger(__name__)
-
-#: How often the agent looks for ROVs whose status is overdue (``link_lost``).
-LINK_WATCH_S = 1.0
 
 
 class OperatorAgent:
@@ -109,7 +111,6 @@ class OperatorAgent:
             self.driver = self.poller = OperatorPoller(
                 plan, clock, links.stack, self.sessions, self._events
             )
-        self._last_order: dict[str, dict[str, object]] = {}
         #: Queries and images refused or failed, by kind (see the module).
         self.refused = Refusals(log)
         self.images = ImageRenderer(self._put_image, largest_camera(scenario), self.refused)
@@ -121,18 +122,18 @@ class OperatorAgent:
             for node in scenario.rovs
         }
         links.restarted = self._restarted
-        #: Per ROV, how often its status comes in the usual case and the longest the
-        #: MAC lets it take (:class:`~umci.stack.plan.Plan`), in seconds.
-        self.typical_s = {rov.name: plan.typical_interval_s(rov.name) for rov in scenario.rovs}
-        self.bound_s = {rov.name: plan.status_bound_s(rov.name) for rov in scenario.rovs}
-        #: When each ROV was last heard (its status), or the agent started.
-        self._heard: dict[str, float] = {}
-        self._lost: set[str] = set()
+        #: The payloads of the client keys, and when each ROV was last heard.
+        self.feed = OperatorFeed(
+            self.swarm,
+            self.address,
+            {rov.name: plan.typical_interval_s(rov.name) for rov in scenario.rovs},
+            {rov.name: plan.status_bound_s(rov.name) for rov in scenario.rovs},
+        )
         self._watch: Cancellable | None = None
 
     def start(self) -> None:
         self.driver.start()
-        self._heard = dict.fromkeys(self.sessions, self.clock.now)
+        self.feed.start(self.clock.now)
         self._watch = self.clock.after(LINK_WATCH_S, self._watch_links)
 
     def close(self) -> None:
@@ -146,7 +147,7 @@ class OperatorAgent:
         than after the overdue time."""
         below = self._below.get(node, [])
         if node in self.address:
-            self._event(node, "node_up", node=node, cuts_off=below)
+            self._put(self.feed.event(node, "node_up", self.clock.now, node=node, cuts_off=below))
         if self.poller is None:
             return  # the fixed cycle polls every ROV every few cycles anyway
         if below:
@@ -156,97 +157,46 @@ class OperatorAgent:
 
     def _watch_links(self) -> None:
         """Say ``link_lost`` for each ROV not heard for longer than its bound."""
-        now = self.clock.now
         try:
-            for name, heard in self._heard.items():
-                silent = now - heard
-                if name not in self._lost and silent > self.bound_s[name]:
-                    self._lost.add(name)
-                    log.warning("%s: no status for %.1f s (bound %.1f s): link lost",
-                                name, silent, self.bound_s[name])  # fmt: skip
-                    self._event(name, "link_lost", silent_s=round(silent, 3),
-                                bound_s=round(self.bound_s[name], 3))  # fmt: skip
+            for lost in self.feed.overdue(self.clock.now):
+                log.warning("%s: no status for %.1f s (bound %.1f s): link lost", lost.rov,
+                            lost.payload["silent_s"], lost.payload["bound_s"])  # fmt: skip
+                self._put(lost)
         finally:
             self._watch = self.clock.after(LINK_WATCH_S, self._watch_links)
 
-    def _event(self, name: str, kind: str, **fields: object) -> None:
-        """Publish one of the ROV's events (see the module)."""
+    def _put(self, publication: Publication) -> None:
+        """Publish one payload of the client keys (see the module)."""
         self.session.put(
-            keys.rov_events(self.swarm, self.address[name]),
-            messages.pack({"event": kind, "t": self.clock.now, **fields}),
+            publication.key,
+            messages.pack(publication.payload),
             encoding=zenoh.Encoding(messages.MSGPACK),
         )
 
     # --- what the sessions report -------------------------------------------------------
 
     def _events(self, name: str, events: list[OperatorEvent]) -> None:
+        for publication in self.feed.received(name, events, self.clock.now):
+            if publication.payload.get("event") == "link_restored":
+                log.info("%s: a status after %.1f s: link restored", name,
+                         publication.payload["silent_s"])  # fmt: skip
+            self._put(publication)
         addr = self.address[name]
         for event in events:
-            if isinstance(event, StatusReceived):
-                self._status(name, addr, event)
-            elif isinstance(event, OrderUpdate):
-                self._last_order[name] = {
-                    "ticket": event.ticket,
-                    "order": event.order.TYPE.label,
-                    "state": event.state.value,
-                    "reason": event.reason,
-                }
-                update = {
-                    "ticket": event.ticket,
-                    "order": order_to_json(event.order),
-                    "state": event.state.value,
-                    "reason": event.reason,
-                    "t": event.time,
-                }
-                self.session.put(
-                    keys.rov_orders(self.swarm, addr),
-                    messages.pack(update),
-                    encoding=zenoh.Encoding(messages.MSGPACK),
-                )
+            if isinstance(event, OrderUpdate):
                 log.info("%s: order %d (%s) %s %s", name, event.ticket,
                          event.order.TYPE.label, event.state.value, event.reason)  # fmt: skip
-            elif isinstance(event, ImageDropped):
-                self._event(name, "image_dropped", sequence=event.sequence, reason=event.reason)
             elif isinstance(event, ImageProgress | ImageDelivered):
                 data = event.prefix if isinstance(event, ImageProgress) else event.image
                 complete = isinstance(event, ImageDelivered)
                 self.images.submit(Image(addr, event.sequence, data, complete))
 
-    def _status(self, name: str, addr: int, event: StatusReceived) -> None:
-        status = {
-            **status_to_json(event.status),
-            "recovered": event.recovered,
-            "t": event.time,
-            "last_order": self._last_order.get(name),
-            "interval_typical_s": round(self.typical_s[name], 3),
-            "interval_bound_s": round(self.bound_s[name], 3),
-        }
-        self.session.put(
-            keys.rov_status(self.swarm, addr),
-            messages.pack(status),
-            encoding=zenoh.Encoding(messages.MSGPACK),
-        )
-        silent = event.time - self._heard.get(name, event.time)
-        self._heard[name] = event.time
-        if name in self._lost:
-            self._lost.discard(name)
-            log.info("%s: a status after %.1f s: link restored", name, silent)
-            self._event(name, "link_restored", silent_s=round(silent, 3))
-        if event.recovered:
-            self._event(name, "recovered")
-
     def _put_image(self, image: Image, png: bytes | None) -> None:
         """Publish ``image`` (from the loop or the renderer's thread: a Zenoh session is
         thread-safe)."""
-        payload = {
-            "sequence": image.sequence,
-            "complete": image.complete,
-            "debt": image.data,
-            "png": png,
-        }
         self.session.put(
             keys.rov_image(self.swarm, image.addr),
-            messages.pack(payload),
+            messages.pack(image_payload(image.sequence, image.complete, image.data, png)),
             encoding=zenoh.Encoding(messages.MSGPACK),
         )
 
@@ -288,19 +238,12 @@ class OperatorAgent:
             self._log_command(key, payload, reply)
 
     def _log_command(self, key: str, payload: bytes, reply: dict[str, object]) -> None:
-        """``rov/<addr>/commands``: the command, the payload as it came (bytes: it may be
-        anything) and the reply, for recorders (queries never reach subscribers). A key
-        with no address of this swarm's has no ROV to file it under, and is not said."""
-        parsed = keys.parse(key)
-        if parsed is None or parsed.addr is None or parsed.addr not in self.by_address:
-            return
-        command = parsed.command.value if parsed.command is not None else None
-        entry = {"command": command, "payload": payload, "reply": reply, "t": self.clock.now}
-        self.session.put(
-            keys.rov_commands(self.swarm, parsed.addr),
-            messages.pack(entry),
-            encoding=zenoh.Encoding(messages.MSGPACK),
-        )
+        """``rov/<addr>/commands``: the command, its payload and the reply, for recorders
+        (queries never reach subscribers). A key with no address of this swarm's has no
+        ROV to file it under, and is not said."""
+        entry = self.feed.command(key, payload, reply, self.clock.now)
+        if entry is not None:
+            self._put(entry)
 
     def _carry_out(self, key: str, payload: bytes) -> dict[str, object]:
         parsed = keys.parse(key)

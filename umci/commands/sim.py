@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from umci import config
+from umci.errors import UmciError
 from umci.simnet import SCRIPTS
 from umci.stack.profile import PROFILES
 
@@ -51,14 +52,17 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--ber",
         type=float,
-        help="bit error rate for every link (e.g. 0.0007), instead of the scenario's",
+        help="bit error rate for every link (e.g. 0.0007), instead of the scenario's: the "
+        "long-run rate, whether a modem's errors are independent or come in bursts",
     )
     parser.add_argument(
         "--script",
         choices=list(SCRIPTS),
         default="mission",
         help="mission: orders, images and a drive out of range; teleop: sticks and images "
-        "only (the conditions of the paper's Table 4); bulk: the largest images in "
+        "only, no orders; paper: the same with an order (image settings, now and then a "
+        "GoTo) in every operator PDU, the conditions of the paper's Table 4 "
+        "(deploy/merbots-paper.yaml --profile paper); bulk: the largest images in "
         "bulk-image mode (image bursts), the channel given to images; multi-hop "
         "scenarios run mission (TWINBOT: formation GoTo, heading hold, images from all) "
         "or relay-loss (a relay drives out of its upstream link's range)",
@@ -66,6 +70,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     parser.add_argument(
         "--trace", type=Path, metavar="FILE", help="write every event as a JSON line to FILE"
+    )
+    parser.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.mcap",
+        help="also write the run as an MCAP record, as umci swarm --record would (the "
+        "operator's statuses, images, orders and events, the channel's events, the "
+        "vehicles' poses, Foxglove's channels), timed by the virtual clock: it opens in "
+        "Foxglove, replays with umci replay and makes a report with umci report",
     )
     parser.set_defaults(func=run)
 
@@ -78,6 +91,10 @@ def run(args: argparse.Namespace) -> int:
     source = args.scenario or f"built-in {config.DEFAULT_SCENARIO}"
     for warning in config.scenario_warnings(scenario):  # what umci config check says
         print(f"{source}: warning: {warning}", file=sys.stderr)
+    if args.record is not None and args.record.suffix != ".mcap":
+        raise UmciError(f"--record {args.record}: an MCAP file's name ends in .mcap")
+    if args.record is not None and args.record.exists():
+        raise UmciError(f"--record {args.record}: the file exists (a record is never overwritten)")
     trace_file: TextIO | None = args.trace.open("w") if args.trace else None
     try:
         trace = (lambda e: trace_file.write(json.dumps(e) + "\n")) if trace_file else None
@@ -90,12 +107,15 @@ def run(args: argparse.Namespace) -> int:
                 ber=args.ber,
                 trace=trace,
                 script=args.script,
+                record=args.record,
             ),
         )
     finally:
         if trace_file is not None:
             trace_file.close()
     print(json.dumps(report) if args.json else summary(report))
+    if args.record is not None:
+        print(f"umci sim: the run's record is {args.record}", file=sys.stderr)
     return 0
 
 

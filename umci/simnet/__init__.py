@@ -6,4 +6,4 @@ protocol core objects (:mod:`umci.stack`) that the real-time runtime drives.
 """
 
 #: The operator scripts of ``umci sim --script`` (see umci.simnet.world.OperatorScript).
-SCRIPTS = ("mission", "teleop", "bulk", "relay-loss")
+SCRIPTS = ("mission", "teleop", "paper", "bulk", "relay-loss")

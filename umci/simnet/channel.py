@@ -12,9 +12,12 @@ without its known defects:
   the sender's range window (else ``range``);
 * two receptions overlapping at a receiver are both lost (``collision``), and so is
   a reception while the receiver itself transmits on a half-duplex modem;
-* bit errors are drawn i.i.d. at the bit error rate, constant or a function of the
-  distance; a frame hit by any is delivered with those bits flipped, so the
-  receiver's CRC rejects it as a real one would (counted ``ber``).
+* bit errors are drawn at the bit error rate, constant or a function of the
+  distance, either independently of each other (i.i.d., the default and the
+  original's model) or in bursts, from a Gilbert-Elliott channel per receiver
+  (:class:`BurstChain`) whose long-run rate is that bit error rate; a frame hit by
+  any is delivered with those bits flipped, so the receiver's CRC rejects it as a
+  real one would (counted ``ber``).
 
 A transmission is one modem packet: usually one frame, several back to back when a
 ROV bursts image trunks (:class:`umci.stack.orders.ImageBurst`). It pays one
@@ -42,7 +45,8 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from umci.config import ModemModel, Scenario
+from umci.config import GilbertElliott, ModemModel, Scenario
+from umci.errors import ConfigError
 from umci.stack.clock import Clock
 from umci.stack.cycle import is_one_link
 from umci.stack.recovery import Position
@@ -92,6 +96,87 @@ class _Modem:
     rx: dict[int, _Reception] = field(default_factory=dict)
 
 
+class BurstChain:
+    """The Gilbert-Elliott state of the channel one receiver hears, and its bit errors.
+
+    Bursts are something the receiver hears (noise, interference, a fade where it
+    is), so each receiver of a link has its own chain, whoever sends. The chain
+    steps once per bit period of the link's bit rate, on the air or not: between
+    two receptions it runs on for the bit periods that passed, so a burst can
+    spread over frames that follow closely (a poll and its reply) and is forgotten
+    over a long silence, as noise in time would be, instead of starting each frame
+    afresh or resuming where the last frame left it however long ago. The state at a
+    reception's first bit is drawn from the chain's n-step law (exact: the two-state
+    chain's transition matrix to the power n has a closed form), and within the
+    reception the stays in each state are geometric, so a draw costs a few random
+    numbers per state change and per error, not one per bit.
+    """
+
+    def __init__(self, bursts: GilbertElliott, bit_rate_bps: float):
+        self.bursts = bursts
+        self.bit_rate_bps = bit_rate_bps
+        #: The state at the last bit heard (None: nothing heard yet, the chain at rest).
+        self.bad: bool | None = None
+        #: When the last bit heard ended, in seconds.
+        self.until = 0.0
+
+    def error_positions(self, bits: int, start: float, ber: float, rng: random.Random) -> list[int]:
+        """The wrong bits among ``bits`` heard from ``start`` (seconds), at the long-run
+        rate ``ber`` (it may change with the distance, so the chain's transition
+        probabilities are those of each reception's)."""
+        enter, leave = self.bursts.transitions(ber)
+        bad = self._state_at(start, enter, leave, rng)
+        errors: list[int] = []
+        position = 0
+        while True:
+            stay = 1 + _geometric(leave if bad else enter, rng)  # bits in this state from here
+            rate = self.bursts.bad_ber if bad else self.bursts.good_ber
+            errors += _bernoulli_positions(position, min(position + stay, bits), rate, rng)
+            if position + stay >= bits:
+                break  # the last bit is in this state (what is left of the stay is forgotten)
+            bad = not bad
+            position += stay
+        self.bad = bad
+        self.until = start + bits / self.bit_rate_bps
+        return errors
+
+    def _state_at(self, start: float, enter: float, leave: float, rng: random.Random) -> bool:
+        """Whether the first bit heard at ``start`` falls in the bad state.
+
+        n steps after a known state the chain is bad with probability
+        pi + (1[bad] - pi) x (1 - p - r)^n, pi = p / (p + r) its long-run share of
+        bad (and pi itself before anything was heard). A reception that starts
+        before the last one ended (they overlap, and collide) continues from it.
+        """
+        share = enter / (enter + leave)
+        if self.bad is None:
+            return rng.random() < share
+        steps = 1 + max(int((start - self.until) * self.bit_rate_bps), 0)
+        decay = (1.0 - enter - leave) ** steps
+        return rng.random() < share + (float(self.bad) - share) * decay
+
+
+def _geometric(p: float, rng: random.Random) -> int:
+    """Failures before the first success of trials of probability ``p`` (huge for 0)."""
+    if p >= 1.0:
+        return 0
+    if p <= 0.0:
+        return 1 << 62
+    return int(math.log(1.0 - rng.random()) / math.log1p(-p))
+
+
+def _bernoulli_positions(start: int, end: int, rate: float, rng: random.Random) -> list[int]:
+    """Positions in [start, end) of bits each wrong with probability ``rate``."""
+    if rate <= 0.0:
+        return []
+    positions = []
+    position = start + _geometric(rate, rng)
+    while position < end:
+        positions.append(position)
+        position += 1 + _geometric(rate, rng)
+    return positions
+
+
 Deliver = Callable[[str, str, bytes], None]
 """``deliver(receiver, sender, packet)``: a transmission's bytes reached a receiver's modem."""
 Trace = Callable[[dict[str, object]], None]
@@ -129,6 +214,13 @@ class Channel:
         self.busy_time = 0.0
         self._modems = {n: _Modem() for n in self.nodes}
         self._ber = model.ber_function()
+        self._chains: dict[str, BurstChain] = {}
+        if model.bursts is not None:
+            # A rate given to the model after it was checked (umci sim --ber) is checked here.
+            refusal = None if isinstance(model.ber, str) else model.bursts.refusal(model.ber)
+            if refusal is not None:
+                raise ConfigError(f"link {name}: {refusal}")
+            self._chains = {n: BurstChain(model.bursts, model.bit_rate_bps) for n in self.nodes}
         # When the last transmission has reached every node (own_mac links wait for it).
         self._medium_quiet = 0.0
 
@@ -229,7 +321,10 @@ class Channel:
                 if tx_start < reception.end and reception.start < tx_end:
                     reception.collided = True
         target.rx[id(reception)] = reception
-        received = tuple(self._bit_errors(frame, distance) for frame in frames)
+        if self._chains:
+            received = self._burst_errors(receiver, frames, distance, reception.start)
+        else:
+            received = tuple(self._bit_errors(frame, distance) for frame in frames)
         self.scheduler.at(
             reception.end,
             lambda: self._rx_done(receiver, reception, frames, received, requested, direction),
@@ -245,6 +340,37 @@ class Channel:
         for bit in self._error_positions(bits, ber):
             data[bit // 8] ^= 0x80 >> (bit % 8)
         return bytes(data)
+
+    def _burst_errors(
+        self, receiver: str, frames: tuple[bytes, ...], distance: float, start: float
+    ) -> tuple[bytes, ...]:
+        """The frames of a transmission as ``receiver``'s bursty channel delivers them
+        from ``start``: one walk of its chain over all their bits, back to back; a
+        frame without an error is the frame itself. A rate of 0 is a perfect link and
+        draws nothing, as with independent errors, so a run at BER 0 is the same
+        whichever way its modem's errors would fall."""
+        ber = min(max(self._ber(distance), 0.0), 1.0)
+        if ber <= 0:
+            return frames
+        errors = self._chains[receiver].error_positions(
+            8 * sum(map(len, frames)), start, ber, self.rng
+        )
+        if not errors:
+            return frames
+        received = []
+        offset = 0
+        for frame in frames:
+            bits = 8 * len(frame)
+            mine = [e - offset for e in errors if offset <= e < offset + bits]
+            offset += bits
+            if not mine:
+                received.append(frame)
+                continue
+            data = bytearray(frame)
+            for bit in mine:
+                data[bit // 8] ^= 0x80 >> (bit % 8)
+            received.append(bytes(data))
+        return tuple(received)
 
     def _error_positions(self, bits: int, ber: float) -> list[int]:
         """Positions of i.i.d. bit errors, given that there is at least one.
@@ -285,13 +411,16 @@ class Channel:
             if got is not frame:
                 self._lost(reception.sender, receiver, LossCause.BER)
                 continue
+            size = len(frame) + (self.terminator_bytes if k == len(frames) - 1 else 0)
+            delay = self.scheduler.now - requested
             direction.frames_received += 1
-            direction.bytes_received += len(frame)
-            direction.bytes_received += self.terminator_bytes if k == len(frames) - 1 else 0
-            direction.delays.append(self.scheduler.now - requested)
+            direction.bytes_received += size
+            direction.delays.append(delay)
             if self.trace is not None:
+                # With its size and delay, so a record of the events alone gives Table 4.
                 self.trace({"t": self.scheduler.now, "event": "rx", "link": self.name,
-                            "from": reception.sender, "to": receiver})  # fmt: skip
+                            "from": reception.sender, "to": receiver, "bytes": size,
+                            "delay_s": delay})  # fmt: skip
         self.deliver(receiver, reception.sender, b"".join(received))
 
     def _tx_done(self, sender: str) -> None:

@@ -2,16 +2,22 @@
 
 Both worlds (one link, :mod:`umci.simnet.world`; multi-hop, :mod:`umci.simnet.swarm`)
 feed the operator sessions' events here and build the same report sections, so
-the JSON schema is one.
+the JSON schema is one. ``umci report`` (:mod:`umci.report`) builds the same
+sections from a record with the same functions (:func:`links_section`,
+:meth:`RovRecord.order_changed`, :func:`image_figures`, :func:`order_figures`,
+:func:`status_intervals`), so that a simulated run's record gives the simulator's
+figures exactly.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
+from umci.config import Scenario
 from umci.simnet.channel import DirectionStats, mean_std
+from umci.stack.cycle import is_one_link
 from umci.stack.operator_session import (
     ImageDelivered,
     OperatorEvent,
@@ -38,6 +44,22 @@ class RovRecord:
     order_latency: list[float] = field(default_factory=list)
     #: When each status arrived (the intervals between them are reported).
     statuses: list[float] = field(default_factory=list)
+    #: When each order still running was queued, by ticket.
+    submitted: dict[int, float] = field(default_factory=dict)
+
+    def order_changed(self, ticket: int, state: OrderState, time: float) -> None:
+        """Count an order's change of state (its latency: from queued to done)."""
+        if state is OrderState.QUEUED:
+            self.submitted[ticket] = time
+        elif state is OrderState.ACCEPTED:
+            self.accepted += 1
+        elif state is OrderState.DONE:
+            self.done += 1
+            self.order_latency.append(time - self.submitted.pop(ticket, time))
+        elif state is OrderState.FAILED:
+            self.failed += 1
+        elif state is OrderState.CANCELLED:
+            self.cancelled += 1
 
 
 class Recorder:
@@ -47,7 +69,6 @@ class Recorder:
         self.rovs = rovs
         self.log = log
         self.records = {name: RovRecord() for name in rovs}
-        self._submitted: dict[tuple[str, int], float] = {}
 
     def collect(self, name: str, events: list[OperatorEvent]) -> None:
         """Count what the operator's session with ``name`` reported."""
@@ -66,18 +87,7 @@ class Recorder:
                 self._order(name, record, event)
 
     def _order(self, name: str, record: RovRecord, event: OrderUpdate) -> None:
-        key = (name, event.ticket)
-        if event.state is OrderState.QUEUED:
-            self._submitted[key] = event.time
-        elif event.state is OrderState.ACCEPTED:
-            record.accepted += 1
-        elif event.state is OrderState.DONE:
-            record.done += 1
-            record.order_latency.append(event.time - self._submitted.pop(key, event.time))
-        elif event.state is OrderState.FAILED:
-            record.failed += 1
-        elif event.state is OrderState.CANCELLED:
-            record.cancelled += 1
+        record.order_changed(event.ticket, event.state, event.time)
         self.log({"event": "order", "rov": name, "ticket": event.ticket,
                   "order": event.order.TYPE.label, "state": event.state.value,
                   "reason": event.reason})  # fmt: skip
@@ -87,17 +97,10 @@ class Recorder:
         images, orders, recovery = {}, {}, {}
         for name, record in self.records.items():
             images[name] = {
-                "delivered": record.images,
-                "goodput_bps": round(record.image_bytes * 8 / duration, 2),
+                **image_figures(record, duration),
                 "latency_s_mean": round(mean_std(record.image_latency)[0], 3),
             }
-            orders[name] = {
-                "accepted": record.accepted,
-                "done": record.done,
-                "latency_s_mean": round(mean_std(record.order_latency)[0], 3),
-                "failed": record.failed,
-                "cancelled": record.cancelled,
-            }
+            orders[name] = order_figures(record)
             rec = self.rovs[name].session.recovery
             recovery[name] = {
                 "losses": rec.losses,
@@ -105,6 +108,25 @@ class Recorder:
                 "time_lost_s": round(rec.time_lost_s, 2),
             }
         return {"images": images, "orders": orders, "recovery": recovery}
+
+
+def image_figures(record: RovRecord, duration: float) -> dict[str, Any]:
+    """A ROV's images whole at the operator, and their goodput."""
+    return {
+        "delivered": record.images,
+        "goodput_bps": round(record.image_bytes * 8 / duration, 2),
+    }
+
+
+def order_figures(record: RovRecord) -> dict[str, Any]:
+    """A ROV's orders by outcome, and the mean time from queued to done."""
+    return {
+        "accepted": record.accepted,
+        "done": record.done,
+        "latency_s_mean": round(mean_std(record.order_latency)[0], 3),
+        "failed": record.failed,
+        "cancelled": record.cancelled,
+    }
 
 
 def run_header(
@@ -180,3 +202,45 @@ def direction_report(stats: DirectionStats, duration: float) -> dict[str, Any]:
         "frames_received": stats.frames_received,
         "lost": dict(stats.lost),
     }
+
+
+class Medium(Protocol):
+    """What the links section needs of one link: a simulated
+    :class:`~umci.simnet.channel.Channel`, or one rebuilt from a record's events."""
+
+    @property
+    def stats(self) -> Mapping[str, DirectionStats]: ...
+
+    def utilisation(self, duration: float) -> float: ...
+
+
+def links_section(
+    scenario: Scenario, media: Mapping[str, Medium], duration: float
+) -> dict[str, Any]:
+    """The report's ``links``: each direction of each link's ``media`` (by link name).
+
+    A one-link scenario reports every direction as it is. A multi-hop one reports the
+    directions to and from each link's master (two slaves overhearing each other carry
+    nothing), each with its link, the link's utilisation and its collisions.
+    """
+    if is_one_link(scenario):
+        return {
+            key: direction_report(direction, duration)
+            for medium in media.values()
+            for key, direction in medium.stats.items()
+        }
+    links: dict[str, Any] = {}
+    for link in scenario.links:
+        directions = media[link.name].stats
+        collisions = sum(s.lost["collision"] for s in directions.values())
+        utilization = round(media[link.name].utilisation(duration), 4)
+        for key, direction in directions.items():
+            if link.master not in key.split("->"):
+                continue
+            links[key] = {
+                **direction_report(direction, duration),
+                "link": link.name,
+                "utilization": utilization,
+                "collisions": collisions,
+            }
+    return links

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from umci.config import Scenario
 from umci.errors import ConfigError
 from umci.simnet.channel import Channel, link_rng, mean_std
-from umci.simnet.report import Recorder, direction_report, run_header, status_intervals
+from umci.simnet.report import Recorder, links_section, run_header, status_intervals
 from umci.simnet.rov import SimRov, node_position
 from umci.simnet.scheduler import Scheduler
 from umci.simnet.swarm_script import SwarmScript
@@ -32,6 +32,9 @@ from umci.stack.poller import OperatorPoller
 from umci.stack.profile import PROFILES, Profile
 from umci.stack.recovery import Position, RecoveryParams
 from umci.stack.rov_session import RovParams
+
+if TYPE_CHECKING:  # a run with no record loads no writer
+    from umci.simnet.recording import SimRecording
 
 
 class SwarmWorld:
@@ -86,6 +89,7 @@ class SwarmWorld:
         self.recorder = Recorder(self.rovs, self.log)
         self.bounds = {r.name: self.plan.status_bound_s(r.name) for r in scenario.rovs}
         self.typical = {r.name: self.plan.typical_interval_s(r.name) for r in scenario.rovs}
+        self.recording = self._recording()
         self.sessions = {
             r.name: OperatorSession(self._operator_params(r.name)) for r in scenario.rovs
         }
@@ -105,6 +109,25 @@ class SwarmWorld:
             stack.start()
 
     # --- construction ----------------------------------------------------------------
+
+    def _recording(self) -> SimRecording | None:
+        """The run's record, if asked for (:mod:`umci.simnet.recording`)."""
+        if self.options.record is None:
+            return None
+        from umci.simnet.recording import SimRecording
+
+        recording = SimRecording(
+            self.options.record,
+            self.scenario,
+            self.scheduler,
+            self.rovs,
+            typical_s=self.typical,
+            bound_s=self.bounds,
+            run=self.options.run_metadata(),
+        )
+        for channel in self.channels.values():
+            channel.trace = recording.channel_trace(self.options.trace)
+        return recording
 
     def _operator_params(self, name: str) -> OperatorParams:
         """The one-link defaults, with an acceptance timeout long enough for the path."""
@@ -144,6 +167,8 @@ class SwarmWorld:
 
     def _collect(self, name: str, events: list[OperatorEvent]) -> None:
         self.recorder.collect(name, events)
+        if self.recording is not None:
+            self.recording.operator(name, events)
 
     def _command_delay(self, name: str, payload: bytes) -> None:
         """From the operator's send request to the ROV, for the PDU just received."""
@@ -169,24 +194,14 @@ class SwarmWorld:
     def run(self) -> dict[str, Any]:
         started = time.perf_counter()
         self.scheduler.run(self.options.duration_s)
-        return self.report(time.perf_counter() - started)
+        wall = time.perf_counter() - started
+        if self.recording is not None:
+            self.recording.close()
+        return self.report(wall)
 
     def report(self, wall_seconds: float) -> dict[str, Any]:
         duration = self.scheduler.now
-        links: dict[str, Any] = {}
-        for link in self.scenario.links:
-            channel = self.channels[link.name]
-            collisions = sum(s.lost["collision"] for s in channel.stats.values())
-            utilization = round(channel.utilisation(duration), 4)
-            for key, stats in channel.stats.items():
-                if link.master not in key.split("->"):
-                    continue  # two slaves overhearing each other carry nothing
-                links[key] = {
-                    **direction_report(stats, duration),
-                    "link": link.name,
-                    "utilization": utilization,
-                    "collisions": collisions,
-                }
+        links = links_section(self.scenario, self.channels, duration)
         sections = self.recorder.sections(duration)
         rovs = {}
         for rov in self.scenario.rovs:

@@ -18,19 +18,21 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from umci.config import Node, Scenario
+from umci.config import ModemModel, Node, Scenario
 from umci.errors import ConfigError
 from umci.simnet import SCRIPTS
 from umci.simnet.channel import Channel, link_rng
-from umci.simnet.report import Recorder, direction_report, run_header
+from umci.simnet.report import Recorder, links_section, run_header
 from umci.simnet.rov import SimRov, node_position
 from umci.simnet.scheduler import Scheduler
 from umci.stack.cycle import OneLink, OperatorCycle, is_one_link
 from umci.stack.frame import OPERATOR_ADDRESS, Framing
 from umci.stack.operator_session import (
     OperatorSession,
+    Ticket,
 )
 from umci.stack.orders import (
     DEFAULT_IMAGE_BYTES,
@@ -40,8 +42,12 @@ from umci.stack.orders import (
     Move,
     NavMode,
 )
+from umci.stack.plan import Plan
 from umci.stack.profile import PROFILES, Profile
 from umci.stack.recovery import Position
+
+if TYPE_CHECKING:  # a run with no record loads no writer
+    from umci.simnet.recording import SimRecording
 
 Trace = Callable[[dict[str, Any]], None]
 #: The bulk script's images: the largest an image may be (64 trunks).
@@ -58,10 +64,18 @@ class SimOptions:
     #: Override every link's bit error rate (the paper's 0 and 0.07 % runs).
     ber: float | None = None
     trace: Trace | None = None
-    #: ``mission``: the full operator script; ``teleop``: sticks and images only, the
-    #: conditions of the paper's Table 4 (no orders, nobody leaves the link's range);
+    #: ``mission``: the full operator script; ``teleop``: sticks and images only (no
+    #: orders, nobody leaves the link's range); ``paper``: images and an order in
+    #: every PDU, the conditions of the paper's Table 4 (see OperatorScript);
     #: ``bulk``: the largest images in bulk-image mode, the channel given to images.
     script: str = "mission"
+    #: Write the run's record here (:mod:`umci.simnet.recording`; None: no record).
+    record: Path | None = None
+
+    def run_metadata(self) -> dict[str, object]:
+        """What ran, as a record's metadata says it."""
+        return {"seed": self.seed, "profile": self.profile, "script": self.script,
+                "ber": self.ber, "duration_s": self.duration_s}  # fmt: skip
 
 
 def _sim_rov(world: World, node: Node) -> SimRov:
@@ -88,9 +102,21 @@ class OperatorScript:
     cancels the image in flight); a GoTo a few metres away and back; a heading hold;
     a GoTo cancelled half way; and a drive straight out of range that the ROV's
     recovery must undo. Each step is repeated every ``period_s``.
+
+    The ``paper`` script is the operator of the paper's Table 4, as far as the table
+    tells (docs/simulator.md, "The paper script"): every operator PDU carries a
+    10-byte order, the 16-byte frames the table's operator throughput counts.
+    Image settings go back to back (the ones in force: new ones would cancel the
+    image in flight), and every ``paper_goto_s`` a GoTo to the ROV's station. The
+    ROV says it is busy until it is there, so the next PDU carries NoOrder, a
+    shorter frame: rare enough to leave the operator's delay jitter as the table has it.
     """
 
     period_s = 300.0
+    paper_goto_s = 300.0
+    #: Orders the paper script keeps submitted: the one in flight and the next ones,
+    #: so that the PDU after an order's last one carries the next.
+    paper_orders_ahead = 3
 
     def __init__(self, world: World):
         self.world = world
@@ -112,6 +138,9 @@ class OperatorScript:
         if self.world.options.script == "bulk":
             at(1, lambda: session.submit(ImageSettings(size_bytes=BULK_IMAGE_BYTES), now()))
             at(1, lambda: session.set_bulk(True))
+            return
+        if self.world.options.script == "paper":
+            self._orders_in_every_pdu(session, home)
             return
         period = self.period_s
         for start in _repeat(period, self.world.options.duration_s):
@@ -137,6 +166,27 @@ class OperatorScript:
                 lambda: session.submit(GoTo(home.north_m, home.east_m, home.down_m, 0), now()),
             )
         self._sticks(session, t0)
+
+    def _orders_in_every_pdu(self, session: OperatorSession, home: Position) -> None:
+        """The paper script: once a cycle, keep ``paper_orders_ahead`` orders submitted,
+        each an image-settings order unless a GoTo to the station is due."""
+        scheduler, cycle_s = self.world.scheduler, self.world.link.cycle_s
+        t0 = scheduler.now
+        waiting: list[Ticket] = []
+        gotos = 0
+
+        def top_up() -> None:
+            nonlocal gotos
+            now = scheduler.now
+            waiting[:] = [ticket for ticket in waiting if not ticket.state.final]
+            while len(waiting) < self.paper_orders_ahead:
+                order: GoTo | ImageSettings = ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
+                if (now - t0) // self.paper_goto_s > gotos:
+                    order, gotos = GoTo(home.north_m, home.east_m, home.down_m, 0), gotos + 1
+                waiting.append(session.submit(order, now))
+            scheduler.after(cycle_s, top_up)
+
+        top_up()
 
     def _goto_and_cancel(self, session: OperatorSession, home: Position) -> None:
         now = self.world.scheduler.now
@@ -206,6 +256,7 @@ class World:
         for node in scenario.rovs:
             self.rovs[node.name] = _sim_rov(self, node)
         self.recorder = Recorder(self.rovs, self.log)
+        self.recording = self._recording(model)
         script = OperatorScript(self)
         for node in scenario.rovs:
             script.start(node, self.sessions[node.name])
@@ -215,9 +266,32 @@ class World:
             self.sessions,
             {rov.name: rov.address for rov in scenario.rovs},
             lambda frame: self.channel.send(self.operator_name, frame),
-            self.recorder.collect,
+            self.recorder.collect
+            if self.recording is None
+            else self.recording.tee(self.recorder.collect),
         )
         self.cycle.start()
+
+    def _recording(self, model: ModemModel) -> SimRecording | None:
+        """The run's record, if asked for, with the status figures the operator agent
+        would publish (:class:`~umci.stack.plan.Plan`'s, as on every scenario)."""
+        if self.options.record is None:
+            return None
+        from umci.simnet.recording import SimRecording
+
+        plan = Plan(self.scenario, self.profile, {self.channel.name: model})
+        names = [rov.name for rov in self.scenario.rovs]
+        recording = SimRecording(
+            self.options.record,
+            self.scenario,
+            self.scheduler,
+            self.rovs,
+            typical_s={n: plan.typical_interval_s(n) for n in names},
+            bound_s={n: plan.status_bound_s(n) for n in names},
+            run=self.options.run_metadata(),
+        )
+        self.channel.trace = recording.channel_trace(self.options.trace)
+        return recording
 
     def log(self, event: dict[str, Any]) -> None:
         if self.options.trace is not None:
@@ -245,11 +319,13 @@ class World:
         started = time.perf_counter()
         self.scheduler.run(self.options.duration_s)
         wall = time.perf_counter() - started
+        if self.recording is not None:
+            self.recording.close()
         return self.report(wall)
 
     def report(self, wall_seconds: float) -> dict[str, Any]:
         duration = self.scheduler.now
-        links = {k: direction_report(v, duration) for k, v in self.channel.stats.items()}
+        links = links_section(self.scenario, {self.channel.name: self.channel}, duration)
         return {
             **run_header(
                 self.scenario.swarm, self.profile.name, self.options.seed, duration, wall_seconds

@@ -65,6 +65,10 @@ def live_nodes(session: zenoh.Session, swarm: str) -> list[str]:
     return [str(reply.ok.key_expr) for reply in replies if reply.ok is not None]
 
 
+#: How long a replay waits after its last sample before it closes (see Replayer.close).
+LINGER_S = 1.0
+
+
 class Replayer:
     """Publishes a record's messages on ``session``."""
 
@@ -111,6 +115,15 @@ class Replayer:
         self.published += 1
 
     def close(self) -> None:
+        """Take the tokens down, a moment after the last sample.
+
+        Zenoh says nothing of when the router has passed on what a session sent, and
+        closing the session at once lost the last samples at ``--rate 0``: a recorder
+        of the replay missed the last 9 to 77 images (20 KB each) of a TWINBOT record in
+        4 of 7 tries, with or without a query sent behind them as a barrier. Waiting
+        :data:`LINGER_S` lost none in 5 tries, an hour's record among them.
+        """
+        time.sleep(LINGER_S)
         for token in self._tokens.values():
             token.undeclare()  # type: ignore[no-untyped-call]
         self._tokens.clear()

@@ -3,10 +3,11 @@
     python bench/table4.py [--duration 3600] [--seed 1]
 
 First the paper's experiment as the table measured it: ``deploy/merbots-paper.yaml``
-(the S100's bit errors in bursts) with the paper script (an order in every operator
-PDU) in the ``paper`` profile, at BER 0 and 0.07 %: each Table 4 figure, the
-paper's value, ours and the difference, and beside them the same with independent
-bit errors (``deploy/merbots.yaml``, whose modem is the same but for the bursts).
+(the S100's bit errors in bursts, its latency drifting) with the paper script (an
+order in every operator PDU) in the ``paper`` profile, at BER 0 and 0.07 %: each
+Table 4 figure, the paper's value, ours and the difference, and beside them the
+same with independent bit errors and jitters (``deploy/merbots.yaml``, whose modem
+is the same but for the bursts and the drift).
 Then, for BER 0 and 0.07 %, MERBOTS (one operator, one BlueROV, one S100 link) with
 the teleop script (sticks, no orders) under the ``paper`` and ``default`` profiles:
 each figure, the paper profile's (with its difference) and the default profile's;
@@ -54,10 +55,11 @@ def paper_experiment(duration: float, seed: int) -> None:
         for name in ("merbots-paper.yaml", "merbots.yaml")
         for ber in (0.0, 0.0007)
     }
-    print("Paper profile, paper script: deploy/merbots-paper.yaml (bursts) and, for")
-    print("comparison, deploy/merbots.yaml (the same S100 with independent bit errors)")
+    print("Paper profile, paper script: deploy/merbots-paper.yaml (bursts, a drifting latency)")
+    print("and, for comparison, deploy/merbots.yaml (the same S100 with independent bit errors")
+    print("and jitters)")
     print()
-    print("| BER | figure | paper (Table 4) | ours | diff | independent errors | diff |")
+    print("| BER | figure | paper (Table 4) | ours | diff | independent errors, jitters | diff |")
     print("|---|---|---|---|---|---|---|")
     within = 0
     for (ber, side, figure), expected in PAPER.items():

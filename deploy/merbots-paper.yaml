@@ -20,7 +20,8 @@
 #   a 40-byte image trunk in a 58-byte frame (60 on the air with the CR LF);
 # - delays, 159 and 333 ms: the modem's intrinsic delay (85 ms) and each frame's
 #   airtime at 1900 bit/s;
-# - jitters, 10 and 12.8 ms: the modem's latency jitter, below;
+# - jitters, 10 and 12.8 ms: the modem's latency jitter, below, and the ROV's
+#   inter-arrival spread, 16 ms, how that jitter drifts from frame to frame;
 # - at BER 0.07 %, the losses: the bit errors, below.
 #
 # Units: distances in metres, times in milliseconds, rates in bits per second,
@@ -36,6 +37,13 @@ modems:
     # the table's delay jitters (10 ms operator->ROV, 12.8 ms ROV->operator) bracket
     # 11.3 ms, which puts both within 15 %.
     jitter_ms: 11.3
+    # A modem's latency drifts from frame to frame rather than jumping: each jitter
+    # follows the previous one by 0.5 (docs/simulator.md, "Latency that drifts").
+    # The ROV answers each poll it hears, so its inter-arrival spread is that of
+    # the difference of two successive latencies at both modems,
+    # sqrt(2 (1 - rho) (10^2 + 12.8^2)) with the table's delay jitters: its 16 ms
+    # gives rho = 1 - 16^2 / 526.8 = 0.51. Independent jitters (rho 0) give 23 ms.
+    jitter_correlation: 0.5
     # The long-run bit error rate: 0 here, 0.07 % with --ber 0.0007.
     ber: 0
     # Its errors come in bursts (a Gilbert-Elliott channel, docs/simulator.md,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import random
 
 import pytest
@@ -73,6 +74,32 @@ def test_jitter_is_a_normal_spread_of_the_delay() -> None:
     sched.run(1000)
     _, std = mean_std(channel.stats["op->rov"].delays)
     assert std == pytest.approx(S100.jitter_ms / 1000, rel=0.15)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 0.8])
+def test_a_drifting_latency_follows_the_last_by_its_correlation(rho: float) -> None:
+    # Each transmission's delay is the same constants plus its jitter, so successive
+    # delays correlate as the jitters do, and each keeps the jitter's deviation.
+    n = 20_000
+    sched, channel, _, _ = make(S100.model_copy(update={"jitter_correlation": rho}), seed=3)
+    for k in range(n):
+        sched.at(k * 1.0, lambda: channel.send("op", frame()))
+    sched.run(n + 10)
+    delays = channel.stats["op->rov"].delays
+    mean, std = mean_std(delays)
+    lag1 = sum((a - mean) * (b - mean) for a, b in itertools.pairwise(delays))
+    lag1 /= (len(delays) - 1) * std * std
+    # The lag-one estimate of an AR(1) process has a standard error near
+    # sqrt((1 - rho^2) / n); 5 of them, and the deviation's own (its relative error
+    # about sqrt((1 + rho^2) / (2 n (1 - rho^2)))) likewise.
+    assert lag1 == pytest.approx(rho, abs=5 * ((1 - rho**2) / n) ** 0.5)
+    spread = 5 * ((1 + rho**2) / (2 * n * (1 - rho**2))) ** 0.5
+    assert std == pytest.approx(S100.jitter_ms / 1000, rel=spread)
+
+
+def test_a_jitter_correlation_of_one_or_more_is_refused() -> None:
+    with pytest.raises(ValueError, match="jitter_correlation"):
+        S100.model_validate({**S100.model_dump(), "jitter_correlation": 1.0})
 
 
 def test_out_of_range_is_lost_with_its_cause() -> None:

@@ -14,6 +14,7 @@ import itertools
 import json
 import math
 import random
+from pathlib import Path
 
 import pytest
 
@@ -126,11 +127,18 @@ def test_a_simulated_run_is_reproducible_with_its_seed() -> None:
     assert run(1) != run(2)
 
 
-def test_at_ber_0_bursts_change_nothing() -> None:
+def test_at_ber_0_bursts_change_nothing(tmp_path: Path) -> None:
     """A perfect link draws no errors, so the run is the independent-error run."""
     options = SimOptions(duration_s=60, seed=1, profile="paper", script="paper")
     bursty = simulate(config.load_scenario(PAPER), options)
-    independent = simulate(config.load_scenario(MERBOTS), options)
+    text = PAPER.read_text(encoding="utf-8")
+    assert "    bursts: {" in text
+    without = tmp_path / "merbots-paper-iid.yaml"
+    without.write_text(
+        "\n".join(line for line in text.splitlines() if not line.startswith("    bursts: {")),
+        encoding="utf-8",
+    )
+    independent = simulate(config.load_scenario(without), options)
     assert bursty["links"] == independent["links"]
     assert bursty["images"] == independent["images"]
 

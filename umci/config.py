@@ -231,6 +231,10 @@ class ModemModel(_Model):
     bit_rate_bps: PositiveFloat
     intrinsic_delay_ms: NonNegativeFloat
     jitter_ms: NonNegativeFloat = 0.0
+    #: How much a transmission's latency jitter follows the modem's previous one: the
+    #: jitters are an AR(1) process of this lag-one correlation, each still of
+    #: deviation ``jitter_ms``. 0: independent, the original simulator's model.
+    jitter_correlation: Annotated[float, BeforeValidator(_not_a_flag), Field(ge=0, lt=1)] = 0.0
     propagation_ms_per_m: NonNegativeFloat
     min_range_m: NonNegativeFloat = 0.0
     max_range_m: PositiveFloat

@@ -25,6 +25,8 @@ latency and one terminator; frames are counted one by one (a bit error costs onl
 its own frame), the terminator with the packet's last frame.
 
 Jitter is a zero-mean normal with the model's ``jitter_ms`` as standard deviation,
+each transmission's following the modem's previous one by ``jitter_correlation``
+(an AR(1) process, independent draws at 0),
 cut at ``jitter_bound_ms`` (4 deviations) and so that no frame leaves before it was
 handed over: a modem's latency varies around its typical value and never far from
 it, which lets a TDMA master know how long a reply can take.
@@ -94,6 +96,9 @@ class _Modem:
     tx: list[tuple[float, float]] = field(default_factory=list)
     #: Receptions not yet finished with, by id (their end may have passed already).
     rx: dict[int, _Reception] = field(default_factory=dict)
+    #: The last transmission's latency jitter, before the cut (s): the next follows it
+    #: by the model's ``jitter_correlation``.
+    jitter_s: float = 0.0
 
 
 class BurstChain:
@@ -252,8 +257,10 @@ class Channel:
         delay = self.model.intrinsic_delay_ms / 1000
         if self.model.jitter_ms:
             bound = self.model.jitter_bound_ms / 1000
-            jitter = min(max(self.rng.gauss(0.0, self.model.jitter_ms / 1000), -bound), bound)
-            delay = max(delay + jitter, 0.0)
+            rho = self.model.jitter_correlation
+            drawn = self.rng.gauss(0.0, self.model.jitter_ms / 1000)
+            modem.jitter_s = rho * modem.jitter_s + math.sqrt(1 - rho * rho) * drawn
+            delay = max(delay + min(max(modem.jitter_s, -bound), bound), 0.0)
         start = max(now, modem.busy_until) + delay
         if self.model.own_mac:
             start = max(start, self._medium_quiet)

@@ -13,6 +13,7 @@ def test_every_key_builds_and_parses_back() -> None:
         (keys.gpli_rx("twinbot", "iv1", "rf1"), keys.KeyKind.GPLI),
         (keys.gpli_state("twinbot", "iv1", "rf1"), keys.KeyKind.GPLI),
         (keys.nav_pose("twinbot", "iv2"), keys.KeyKind.POSE),
+        (keys.camera_offered("twinbot", "iv2"), keys.KeyKind.CAMERA_OFFERED),
         (keys.alive("twinbot", "scout"), keys.KeyKind.ALIVE),
         (keys.rov_status("twinbot", 3), keys.KeyKind.ROV_STATUS),
         (keys.rov_image("twinbot", 14), keys.KeyKind.ROV_IMAGE),
@@ -41,6 +42,8 @@ def test_parsed_fields() -> None:
     assert p == keys.ParsedKey(
         keys.KeyKind.SIMNET_FRAME, "twinbot", node="iv2", link="vlc1", water=keys.WaterStream.HEARD
     )
+    p = keys.parse(keys.camera_offered("twinbot", "iv2"))
+    assert p == keys.ParsedKey(keys.KeyKind.CAMERA_OFFERED, "twinbot", node="iv2")
     p = keys.parse(keys.rov_cmd("twinbot", 7, keys.Command.CANCEL))
     assert p is not None
     assert (p.addr, p.command) == (7, keys.Command.CANCEL)
@@ -56,6 +59,8 @@ def test_parsed_fields() -> None:
         "umci/twinbot/rov/3/cmd/selfdestruct",
         "umci/twinbot/iv1/gpli/rf1/bogus",
         "umci/twinbot/iv1/nav",
+        "umci/twinbot/iv1/camera",
+        "umci/twinbot/iv1/camera/offered/png",
         "umci/twinbot/simnet/rf1/iv1/sent",
     ],
 )

@@ -14,17 +14,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from tests.helpers import run_umci
 from umci import config, keys
+from umci.camera.pipeline import ImagePipeline
+from umci.codecs import debt, quality
 from umci.record.mcap_file import DERIVED, RecordWriter, Sample, read
-from umci.report import paper
-from umci.report.folder import write_report
+from umci.report import paper, psnr
+from umci.report.folder import NO_GROUND_TRUTH, write_report
+from umci.report.load import load
+from umci.report.numbers import rov_names
 from umci.runtime import messages
 from umci.runtime.operator_feed import OperatorFeed
+from umci.simnet.world import SimOptions, simulate
 from umci.stack.operator_session import StatusReceived
 from umci.stack.status import RovStatus
 
@@ -115,7 +122,60 @@ def test_every_figure_of_the_page_is_a_png_and_nothing_is_fetched(run: Run) -> N
     for name in shown:
         assert (run.folder / name).read_bytes().startswith(b"\x89PNG\r\n\x1a\n"), name
     assert not re.search(r"(src|href)=['\"]?(https?:)?//", html)
-    assert "no ground truth" in html  # PSNR is not drawn, and the page says why
+    assert "psnr.png" in shown  # a simulated record holds the ground truth
+    assert NO_GROUND_TRUTH not in run.report["notes"]
+
+
+def test_the_sim_record_holds_one_ground_truth_per_offered_image(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every image the pipeline offers is in the record, in order, with the frame it
+    was coded from: its DEBT decodes close to that frame."""
+    offered: list[bytes] = []
+    offer = ImagePipeline.offer
+
+    def counted(self: ImagePipeline, *args: Any) -> bytes | None:
+        image = offer(self, *args)
+        if image is not None:
+            offered.append(image)
+        return image
+
+    monkeypatch.setattr(ImagePipeline, "offer", counted)
+    scenario = config.load_packaged("merbots")
+    path = tmp_path / "merbots.mcap"
+    simulate(scenario, SimOptions(duration_s=60, record=path))
+    (rov,) = scenario.rovs
+    truths = [messages.unpack(m.data) for m in read(path)
+              if m.topic == keys.camera_offered(scenario.swarm, rov.name)]  # fmt: skip
+    assert len(offered) >= 3
+    assert [t["debt"] for t in truths] == offered
+    assert [t["sequence"] for t in truths] == list(range(len(offered)))
+    assert {t["addr"] for t in truths} == {rov.address}
+    for truth in truths:
+        frame = cv2.imdecode(np.frombuffer(truth["png"], np.uint8), cv2.IMREAD_UNCHANGED)
+        assert frame.shape[:2] == (240, 320)
+        assert quality.psnr(frame, debt.decode(truth["debt"])) > 25
+
+
+def test_psnr_against_the_bytes_received(run: Run) -> None:
+    """Each ROV's PSNR figures: a whole image's is the PSNR of the whole stream against
+    its frame, computed here apart, and images get better as their bytes come."""
+    record = load(run.record)
+    for addr, name in rov_names(record, config.load_packaged(run.sim["scenario"])).items():
+        measured = run.report["images"][name]["psnr_db"]
+        assert measured["images_measured"] == min(
+            measured["images_with_ground_truth"], psnr.MAX_IMAGES
+        )
+        assert measured["images_measured"] >= 1
+        assert measured["whole"] >= 1
+        assert 15 < measured["first_prefix_mean"] < measured["last_prefix_mean"] < 60
+        whole = set()
+        for truth in record.offered[addr]:
+            data = truth.value["debt"]
+            frame = cv2.imdecode(np.frombuffer(truth.value["png"], np.uint8),
+                                 cv2.IMREAD_UNCHANGED)  # fmt: skip
+            whole.add((len(data), round(quality.psnr(frame, debt.decode(data)), 2)))
+        assert sum(tuple(p) in whole for p in measured["last_prefix"]) >= measured["whole"]
 
 
 def test_table4_sets_merbots_beside_the_paper(run: Run) -> None:
@@ -213,6 +273,9 @@ def test_a_real_time_record_reports_from_the_packaged_scenario(tmp_path: Path) -
     assert uplink["iat_ms_mean"] == pytest.approx(1000.0)
     assert uplink["throughput_bps"] == 0  # the events do not say the bytes received
     assert any("do not say each reception's size" in note for note in report["notes"])
+    assert NO_GROUND_TRUTH in report["notes"]
+    assert report["images"]["bluerov"]["psnr_db"] is None
+    assert "psnr.png" not in report["figures"]
     # Times are the recorder's (from its first message), not the agent's clock.
     assert report["rovs"]["bluerov"]["first_status_s"] == pytest.approx(0.3)
     assert report["rovs"]["bluerov"]["status_interval_s_mean"] == pytest.approx(1.0)

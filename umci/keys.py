@@ -12,6 +12,7 @@ address in decimal)::
     umci/<swarm>/<node>/gpli/<link>/rx      frame bytes, link plugin -> node
     umci/<swarm>/<node>/gpli/<link>/state   device state and counters (msgpack)
     umci/<swarm>/<node>/nav/pose            true pose of a simulated vehicle (msgpack)
+    umci/<swarm>/<node>/camera/offered      each image a simulated ROV offered, uncoded (msgpack)
     umci/<swarm>/<node>/alive               liveliness token
     umci/<swarm>/rov/<addr>/status          status received by the operator (msgpack)
     umci/<swarm>/rov/<addr>/image           latest image received by the operator (msgpack)
@@ -88,6 +89,7 @@ class KeyKind(str, enum.Enum):
     SIMNET_STATS = "simnet_stats"
     SIMNET_FRAME = "simnet_frame"
     ROV_COMMANDS = "rov_commands"
+    CAMERA_OFFERED = "camera_offered"
 
 
 class WaterStream(str, enum.Enum):
@@ -175,6 +177,13 @@ def nav_pose(swarm: str, node: str) -> str:
 def nav_pose_all(swarm: str) -> str:
     """Every node's pose (what the channel service listens to)."""
     return f"{swarm_prefix(swarm)}/*/nav/pose"
+
+
+def camera_offered(swarm: str, node: str) -> str:
+    """Each image the ROV ``node`` offered, as its camera saw it before DEBT coded it:
+    the ground truth a report measures the operator's prefixes against (written by
+    ``umci sim --record``)."""
+    return f"{swarm_prefix(swarm)}/{check_name(node, 'node')}/camera/offered"
 
 
 def simnet_alive(swarm: str) -> str:
@@ -307,6 +316,8 @@ def parse(key: str) -> ParsedKey | None:
         return ParsedKey(KeyKind.ALIVE, swarm, node=node)
     if tail == ["nav", "pose"]:
         return ParsedKey(KeyKind.POSE, swarm, node=node)
+    if tail == ["camera", "offered"]:
+        return ParsedKey(KeyKind.CAMERA_OFFERED, swarm, node=node)
     if (
         len(tail) == 3
         and tail[0] == "gpli"

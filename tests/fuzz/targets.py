@@ -366,6 +366,7 @@ ZENOH_KEYS: tuple[str, ...] = (
     keys.rov_orders(SWARM, 3),
     keys.rov_events(SWARM, 3),
     keys.rov_commands(SWARM, 3),
+    keys.camera_offered(SWARM, "rov3"),
 )
 _KINDS = {parsed.kind for parsed in map(keys.parse, ZENOH_KEYS) if parsed is not None}
 if set(keys.KeyKind) != _KINDS:
@@ -528,6 +529,7 @@ def _zenoh_payloads() -> list[tuple[int, bytes]]:
         "ticket": 2, "order": {"type": "goto", "x_m": 3.0}, "state": "done", "reason": "",
         "t": 40.5,
     }  # fmt: skip
+    offered = {"addr": 3, "sequence": 7, "t": 20.5, "png": b"\x89PNG", "debt": b"DEBT"}
     frame = _frames(Framing.UMCI)[2]
     return [
         (key(keys.gpli_tx(SWARM, "operator", "rf0")), frame),
@@ -539,6 +541,7 @@ def _zenoh_payloads() -> list[tuple[int, bytes]]:
         (key(keys.rov_orders(SWARM, 3)), msgpack.packb(order_update)),
         (key(keys.rov_events(SWARM, 3)), msgpack.packb({"event": "link_lost", "t": 9.0})),
         (key(keys.rov_commands(SWARM, 3)), msgpack.packb({"command": "goto", "ok": False})),
+        (key(keys.camera_offered(SWARM, "rov3")), msgpack.packb(offered)),
         (key(keys.rov_cmd(SWARM, 3, keys.Command.VELOCITY)), msgpack.packb({"x": 0.5})),
         (key(keys.rov_cmd(SWARM, 3, keys.Command.ARM)), msgpack.packb({"arm": True})),
         (key(keys.simnet_events(SWARM)), msgpack.packb({"event": "rx_lost", "t": 1.0})),

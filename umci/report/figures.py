@@ -29,6 +29,7 @@ from umci.config import Scenario
 from umci.report.links import RecordedMedium
 from umci.report.load import Record, Stamped
 from umci.report.numbers import completions, outages, recoveries
+from umci.report.psnr import MAX_IMAGES, Measured
 from umci.runtime.messages import is_finite_number
 
 #: Resolution of every PNG.
@@ -380,4 +381,29 @@ def orders(out: Path, numbers: dict[str, Any]) -> Figure:
         _save(figure, out, "orders.png"),
         "Orders by outcome",
         "Every order of each ROV that ended: done, cancelled or failed.",
+    )
+
+
+def psnr(out: Path, measured: dict[str, Measured]) -> Figure:
+    """Each measured image's PSNR against the bytes the operator had of it."""
+    figure, (ax,) = _new(1, height=4.0)
+    for k, (name, rov) in enumerate(measured.items()):
+        colour = f"C{k % 10}"
+        for n, curve in enumerate(rov.curves):
+            shown = [p for p in curve if math.isfinite(p.psnr_db)]
+            ax.plot([p.size for p in shown], [p.psnr_db for p in shown], ".-", color=colour,
+                    lw=0.6, markersize=3, alpha=0.7, label=None if n else name)  # fmt: skip
+            whole = [p for p in shown if p.complete]
+            ax.plot([p.size for p in whole], [p.psnr_db for p in whole], "o", color=colour,
+                    markersize=4)  # fmt: skip
+    ax.set_xlabel("bytes of the image received")
+    ax.set_ylabel("PSNR (dB)")
+    _legend(ax, fontsize="small")
+    return Figure(
+        _save(figure, out, "psnr.png"),
+        "Image quality against bytes received",
+        "PSNR of each contiguous prefix the operator had, decoded with DEBT, against the "
+        "image the simulated camera took (the record's ground truth); one line per image, "
+        f"a dot where it came whole; at most {MAX_IMAGES} images per ROV, spread over "
+        "the run.",
     )

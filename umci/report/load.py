@@ -47,6 +47,7 @@ READ = frozenset(
         keys.KeyKind.ROV_COMMANDS,
         keys.KeyKind.POSE,
         keys.KeyKind.SIMNET_EVENTS,
+        keys.KeyKind.CAMERA_OFFERED,
     }
 )
 
@@ -84,6 +85,9 @@ class Record:
     orders: defaultdict[int, list[Stamped]] = field(default_factory=_series)
     events: defaultdict[int, list[Stamped]] = field(default_factory=_series)
     commands: defaultdict[int, list[Stamped]] = field(default_factory=_series)
+    #: The ground truth: each image a simulated ROV offered (``<node>/camera/offered``),
+    #: by the address its payload says.
+    offered: defaultdict[int, list[Stamped]] = field(default_factory=_series)
     #: True poses by node name.
     poses: defaultdict[str, list[Stamped]] = field(default_factory=lambda: defaultdict(list))
     #: Payloads skipped because they did not decode to a map.
@@ -184,6 +188,11 @@ def _file(record: Record, key: keys.ParsedKey, value: dict[str, Any], log_s: flo
     if kind is keys.KeyKind.POSE:
         if key.node is not None:
             record.poses[key.node].append(Stamped(log_s, value))
+        return
+    if kind is keys.KeyKind.CAMERA_OFFERED:
+        addr = value.get("addr")
+        if type(addr) is int and addr in keys.ROV_ADDRESSES:
+            record.offered[addr].append(Stamped(log_s, value))
         return
     if key.addr is None:
         return

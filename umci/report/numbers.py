@@ -12,7 +12,10 @@ What the simulator measures where no key sees it (an image's latency from the
 camera, a command's delay to the ROV, the ROV's own count of link losses) is not
 in a record; the report gives instead what the operator saw: the time from an
 image's first contiguous prefix to its whole, an order's time from queued to
-accepted, and the link losses of ``rov/<addr>/events``.
+accepted, and the link losses of ``rov/<addr>/events``. When the record holds the
+ground truth (a simulated one: ``<node>/camera/offered``), each ROV's ``images`` also
+give the PSNR of what the operator saw (:mod:`umci.report.psnr`), else ``psnr_db`` is
+None.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from umci.config import Scenario
 from umci.report import paper
 from umci.report.links import RecordedMedium
 from umci.report.load import Record, Stamped
+from umci.report.psnr import Measured
 from umci.runtime.messages import is_finite_number
 from umci.simnet.channel import mean_std
 from umci.simnet.report import (
@@ -231,10 +235,15 @@ def table4(record: Record, scenario: Scenario, links: dict[str, Any]) -> dict[st
 
 
 def numbers(
-    record: Record, scenario: Scenario, rebuilt: Mapping[str, RecordedMedium]
+    record: Record,
+    scenario: Scenario,
+    rebuilt: Mapping[str, RecordedMedium],
+    quality: Mapping[int, Measured],
 ) -> dict[str, Any]:
     """Everything ``report.json`` holds but its figures and notes; ``rebuilt``: the
-    record's media (:func:`umci.report.links.media`)."""
+    record's media (:func:`umci.report.links.media`); ``quality``: the PSNR measured
+    by ROV address (:func:`umci.report.psnr.measure`), if the record holds ground truth
+    (else ``psnr_db`` is None)."""
     duration = record.duration_s
     links = links_section(scenario, rebuilt, duration)
     images, orders, rovs = {}, {}, {}
@@ -244,7 +253,7 @@ def numbers(
         images[name] = {
             **image_figures(counts, duration),
             "first_trunk_to_whole_s_mean": _mean([d for _, d in done], 3),
-            "psnr_db": None,  # no ground truth in a record: see the module
+            "psnr_db": quality[addr].summary() if addr in quality else None,
         }
         orders[name] = order_figures(counts)
         rovs[name] = rov_figures(record, scenario, addr, name, counts)

@@ -80,6 +80,14 @@ def _percent(value: float | None) -> str | None:
     return None if value is None else f"{value:+.1%}"
 
 
+def _psnr_cells(measured: dict[str, Any] | None) -> list[object]:
+    """The mean PSNR of the measured images' first and last prefixes (None: no ground
+    truth in the record)."""
+    if measured is None:
+        return [None, None]
+    return [measured["first_prefix_mean"], measured["last_prefix_mean"]]
+
+
 def rov_tables(numbers: dict[str, Any]) -> str:
     """Per ROV: statuses against the bound, images, orders, link losses."""
     status_head = [
@@ -107,9 +115,16 @@ def rov_tables(numbers: dict[str, Any]) -> str:
         ]
         for n, r in numbers["rovs"].items()
     ]
-    image_head = ["ROV", "images whole", "goodput (bit/s)", "first trunk to whole (s)"]
+    image_head = ["ROV", "images whole", "goodput (bit/s)", "first trunk to whole (s)",
+                  "PSNR first prefix (dB)", "PSNR last prefix (dB)"]  # fmt: skip
     image_rows = [
-        [n, i["delivered"], i["goodput_bps"], i["first_trunk_to_whole_s_mean"]]
+        [
+            n,
+            i["delivered"],
+            i["goodput_bps"],
+            i["first_trunk_to_whole_s_mean"],
+            *_psnr_cells(i["psnr_db"]),
+        ]
         for n, i in numbers["images"].items()
     ]
     order_head = [

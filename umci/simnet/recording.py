@@ -12,6 +12,10 @@ Foxglove channels its tap derives), what the real-time processes publish:
   busy for; here none is skipped);
 * the channel's events on ``simnet/events``, the dicts the channel service publishes;
 * each vehicle's true pose on ``<node>/nav/pose`` every :data:`POSE_INTERVAL_S`;
+* each image a ROV offers to its session, as its camera saw it before DEBT coded it,
+  on ``<node>/camera/offered`` (:class:`GroundTruth`): what ``umci report`` measures
+  the PSNR of the operator's prefixes against. Only a simulated record holds it: the
+  real-time ROV agent does not publish it (see ``docs/record.md``);
 * every node's liveliness token, up from the start to the end.
 
 Log time is virtual time in nanoseconds from the run's start. The record's metadata
@@ -22,12 +26,16 @@ bit-error override and duration.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from umci import __version__, keys
 from umci.agents.image_worker import largest_camera
+from umci.camera import Camera
+from umci.camera.pipeline import ENCODED_CACHE
 from umci.config import Scenario, dump_scenario
 from umci.errors import DecodeError, UmciError
 from umci.record.mcap_file import RecordWriter, Sample
@@ -36,8 +44,11 @@ from umci.runtime.operator_feed import LINK_WATCH_S, OperatorFeed, Publication, 
 from umci.simnet.channel import Trace
 from umci.simnet.scheduler import Scheduler
 from umci.stack.operator_session import ImageDelivered, ImageProgress, OperatorEvent
+from umci.stack.recovery import Position
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from umci.simnet.rov import SimRov
 
 Collect = Callable[[str, list[OperatorEvent]], None]
@@ -53,6 +64,87 @@ SIMULATED = "sim"
 def log_time_ns(seconds: float) -> int:
     """A virtual time as an MCAP log time."""
     return round(seconds * 1_000_000_000)
+
+
+class _Witness:
+    """A camera that passes every call to ``camera`` and keeps the last frame it gave.
+
+    The ROV's image pipeline captures a frame only when it codes a view it has not
+    coded yet (a simulated camera's views are cached by pose), so the frame an offered
+    image was coded from is either the one just captured or one captured earlier for
+    the same bytes: :class:`GroundTruth` keeps those by the image's digest.
+    """
+
+    def __init__(self, camera: Camera):
+        self.camera = camera
+        self.width, self.height = camera.width, camera.height
+        self.deterministic = camera.deterministic
+        #: The frame captured since the last image offered (None: none).
+        self.frame: np.ndarray | None = None
+
+    def capture(
+        self, position: Position, heading_deg: float = 0.0, *, colour: bool = False
+    ) -> np.ndarray | None:
+        frame = self.camera.capture(position, heading_deg, colour=colour)
+        self.frame = frame
+        return frame
+
+    def close(self) -> None:
+        self.camera.close()
+
+
+class GroundTruth:
+    """Writes, for each image ``rov`` offers, the frame it was coded from on
+    ``<node>/camera/offered``: ``addr``, ``sequence`` (the ROV's count of images
+    offered; the operator numbers its transfers its own way), ``t``, ``png`` (lossless)
+    and ``debt`` (the coded bytes, by which a report finds the image a prefix is of).
+
+    The frames are PNG-coded once per view and kept, by the coded image's digest, for
+    as many views as the pipeline caches (:data:`~umci.camera.pipeline.ENCODED_CACHE`,
+    the same first-in first-out rule): a view the pipeline still reuses is here too.
+    """
+
+    def __init__(
+        self, rov: SimRov, addr: int, key: str, put: Callable[[str, bytes], None], clock: Scheduler
+    ):
+        """``put(key, payload)`` writes a sample at ``clock``'s time."""
+        self.addr = addr
+        self.clock = clock
+        self.put = put
+        self.key = key
+        self.sequence = 0
+        self.witness = _Witness(rov.images.camera)
+        rov.images.camera = self.witness
+        rov.on_offer = self.offered
+        self._png: OrderedDict[str, bytes] = OrderedDict()
+
+    def offered(self, image: bytes) -> None:
+        """``image`` was offered: write its frame (the run does not change: nothing here
+        draws a random number or touches the ROV's state)."""
+        import cv2  # here, as in _render: umci report reads this module and needs no codec
+
+        digest = hashlib.sha1(image).hexdigest()
+        frame, self.witness.frame = self.witness.frame, None
+        if frame is not None:
+            ok, png = cv2.imencode(".png", frame)
+            if not ok:
+                return
+            self._png.pop(digest, None)
+            self._png[digest] = bytes(png)
+            while len(self._png) > ENCODED_CACHE:
+                self._png.popitem(last=False)
+        png_bytes = self._png.get(digest)
+        if png_bytes is None:
+            return
+        payload = {
+            "addr": self.addr,
+            "sequence": self.sequence,
+            "t": self.clock.now,
+            "png": png_bytes,
+            "debt": image,
+        }
+        self.sequence += 1
+        self.put(self.key, messages.pack(payload))
 
 
 class SimRecording:
@@ -88,6 +180,11 @@ class SimRecording:
         self.address = {rov.name: rov.address for rov in scenario.rovs}
         self.feed = OperatorFeed(self.swarm, self.address, typical_s, bound_s)
         self.max_size = largest_camera(scenario)
+        offered = {name: keys.camera_offered(self.swarm, name) for name in rovs}
+        self.truth = [
+            GroundTruth(rov, self.address[n], offered[n], self._put, scheduler)
+            for n, rov in rovs.items()
+        ]
         self._tokens = [keys.alive(self.swarm, n.name) for n in scenario.nodes]
         self._tokens.append(keys.simnet_alive(self.swarm))
         for token in self._tokens:

@@ -188,6 +188,9 @@ class SimRov:
         #: at most two (in flight and queued), so older offers were delivered or
         #: dropped. The camera grid can make two images in a row the same bytes.
         self.offered: collections.deque[tuple[str, float]] = collections.deque(maxlen=2)
+        #: Told each image offered to the session, as it is offered (``umci sim --record``
+        #: writes the camera's frame of it as the report's ground truth).
+        self.on_offer: Callable[[bytes], None] | None = None
         self._timer = scheduler.at(self.session.next_timer(), self._on_timer)
         scheduler.after(VEHICLE_STEP_S, self._step)
 
@@ -319,6 +322,8 @@ class SimRov:
         image = self.images.offer(now, vehicle.position, vehicle.heading_deg)
         if image is not None:
             self.offered.append((hashlib.sha1(image).hexdigest(), now))
+            if self.on_offer is not None:
+                self.on_offer(image)
 
     def delivered(self, image: bytes) -> float | None:
         """When the image the operator just received was offered (None if unknown)."""

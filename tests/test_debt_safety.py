@@ -34,12 +34,13 @@ def hardening(name: str) -> Path:
 
 
 def test_bounds_checked_corpus_and_mutations_raise_only_decode_error(
-    pytestconfig: pytest.Config,
+    pytestconfig: pytest.Config, tmp_path: Path
 ) -> None:
     # Numba's cache does not key on NUMBA_BOUNDSCHECK, so the checked machine code
-    # lives in a directory of its own (kept between runs: compiling takes ~20 s).
-    cache = pytestconfig.cache.mkdir("numba-boundscheck") if pytestconfig.cache else None
-    assert cache is not None
+    # lives in a directory of its own, kept between runs in pytest's cache (compiling
+    # takes ~20 s); in a fresh one with the cache plugin off (-p no:cacheprovider).
+    store = getattr(pytestconfig, "cache", None)
+    cache = store.mkdir("numba-boundscheck") if store is not None else tmp_path / "numba"
     env = {**os.environ, "NUMBA_BOUNDSCHECK": "1", "NUMBA_CACHE_DIR": str(cache)}
     script = ROOT / "tests" / "debt_boundscheck_run.py"
     result = subprocess.run(

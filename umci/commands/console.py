@@ -16,11 +16,10 @@ from umci.commands.runtime import (
     announce,
     serve_on_loop,
 )
+from umci.console.address import DEFAULT_LISTEN
 from umci.errors import UmciError
 from umci.runtime.zsession import DEFAULT_ENDPOINT
 
-#: Where the console listens unless told: this computer only.
-DEFAULT_LISTEN = "127.0.0.1:8080"
 #: The line ``umci console`` prints once it listens.
 CONSOLE_READY = "umci console:"
 

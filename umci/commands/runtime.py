@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from umci import config
+from umci.console.address import DEFAULT_LISTEN
 from umci.errors import UmciError
 from umci.runtime.zsession import DEFAULT_ENDPOINT, ROUTER_ENDPOINT
 
@@ -470,10 +471,10 @@ def register_swarm(subparsers: Any) -> None:
     )
     swarm.add_argument(
         "--console",
-        default="127.0.0.1:8080",
+        default=DEFAULT_LISTEN,
         metavar="HOST:PORT",
         help="where the operator console (umci console) listens; its URL is printed at "
-        "start (default 127.0.0.1:8080: this computer only)",
+        f"start (default {DEFAULT_LISTEN}: this computer only)",
     )
     swarm.add_argument(
         "--no-console", action="store_true", help="do not start the operator console"

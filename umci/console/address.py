@@ -6,6 +6,8 @@ from __future__ import annotations
 import secrets
 from dataclasses import dataclass
 
+#: Where a console listens unless told (``umci console``, ``umci swarm``): this computer only.
+DEFAULT_LISTEN = "127.0.0.1:8080"
 #: Addresses that only this computer reaches: no token is needed there.
 LOOPBACK = frozenset({"127.0.0.1", "::1", "localhost"})
 #: The access token a parent (``umci swarm``, which prints the URL) chose for its console.

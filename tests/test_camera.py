@@ -21,8 +21,8 @@ from umci.camera import open_camera
 from umci.camera.pipeline import GRID_M, ImagePipeline
 from umci.camera.video import VideoCamera
 from umci.codecs import debt
-from umci.simnet import camera as simcam
-from umci.simnet.camera import SeabedCamera
+from umci.models import seabed_camera as simcam
+from umci.models.seabed_camera import SeabedCamera
 from umci.stack.operator_session import ImageDelivered, ImageDropped
 from umci.stack.orders import ImageSettings
 from umci.stack.recovery import Position

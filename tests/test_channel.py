@@ -9,7 +9,7 @@ import pytest
 
 from umci.config import MODEM_CATALOGUE
 from umci.errors import DecodeError
-from umci.simnet.channel import Channel, mean_std
+from umci.models.channel import Channel, mean_std
 from umci.simnet.scheduler import Scheduler
 from umci.stack.frame import Frame, Framing, decode_frame, encode_frame, split_packet
 from umci.stack.recovery import Position

@@ -21,7 +21,7 @@ import pytest
 from tests.helpers import ROOT, run_umci
 from umci import config
 from umci.errors import ConfigError
-from umci.simnet.channel import BurstChain
+from umci.models.channel import BurstChain
 from umci.simnet.world import SimOptions, simulate
 from umci.stack.cycle import OneLink
 from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu

@@ -21,7 +21,7 @@ import pytest
 
 from tests.helpers import ROOT
 from tests.test_vehicle_sim import START_S, free_udp_port, stop
-from umci.simnet.vehicle import VehicleParams
+from umci.models.vehicle import VehicleParams
 from umci.vehicle.ardusub import ARDUSUB_VERSION
 from umci.vehicle.params import SPECS
 

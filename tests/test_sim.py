@@ -12,10 +12,10 @@ import pytest
 
 from tests.helpers import run_umci
 from umci import config
+from umci.assembly.rov_core import ModelPilot, RovCore, node_position
 from umci.errors import ConfigError
-from umci.simnet.rov import ModelPilot, SimRov, node_position
+from umci.models.vehicle import Vehicle
 from umci.simnet.scheduler import Scheduler
-from umci.simnet.vehicle import Vehicle
 from umci.simnet.world import SimOptions, simulate
 from umci.stack.cycle import OneLink
 from umci.stack.operator_session import OperatorSession
@@ -177,7 +177,7 @@ def test_the_first_reply_carries_a_trunk_before_the_autopilot_knows_the_position
     link = OneLink(DEFAULT, MERBOTS.modem_of("rf0"))
     scheduler = Scheduler()
     sent: list[list[bytes]] = []
-    rov = SimRov(
+    rov = RovCore(
         scheduler, node, link.rov_params(), seed=1, send=sent.append, log=lambda _: None,
         pilot=NoPositionYet(Vehicle(node_position(node), node.pose.yaw_deg)),
     )  # fmt: skip

@@ -22,8 +22,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.helpers import ROOT, run_umci
 from umci import config, keys
+from umci.models.vehicle import Effort, Hold, Vehicle, VehicleParams
 from umci.runtime import messages
-from umci.simnet.vehicle import Effort, Hold, Vehicle, VehicleParams
 from umci.stack.recovery import Position
 from umci.vehicle.ardusub import ARDUSUB_VERSION, ArduSub, Mode
 from umci.vehicle.params import BY_NAME, DEFAULT_RATES, SPECS, Params

@@ -1,6 +1,6 @@
 """The ROV agent's autopilot adapter: ArduSub over MAVLink, through pymavlink.
 
-The agent's built-in vehicle model (:class:`umci.simnet.vehicle.Vehicle`) is flown
+The agent's built-in vehicle model (:class:`umci.models.vehicle.Vehicle`) is flown
 by setting sticks and go-to targets and reading a pose back; this adapter offers the
 same shape (``sticks``, ``go_to``, ``arrived``, ``position``, ``heading_deg``) for a
 real BlueROV, or ``umci vehicle-sim``, behind a pymavlink connection string. It

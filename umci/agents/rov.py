@@ -1,7 +1,7 @@
 """The ROV agent: its RCP session, vehicle and camera on the wall clock.
 
 The session, its events and the image pipeline are the virtual-time worlds'
-(:class:`~umci.simnet.rov.SimRov`), driven by the real clock. What flies is the
+(:class:`~umci.assembly.rov_core.RovCore`), driven by the real clock. What flies is the
 scenario's vehicle over MAVLink (:class:`~umci.agents.autopilot.Autopilot`: ArduSub,
 or ``umci vehicle-sim``, which publishes its own true pose for the channel
 service), or, with ``builtin_vehicle``, the simulator's model, whose pose the agent
@@ -27,11 +27,11 @@ from umci import keys
 from umci.agents.autopilot import Autopilot, AutopilotParams
 from umci.agents.node import NodeLinks
 from umci.agents.sequence import SequenceFile
+from umci.assembly.rov_core import SEABED_BELOW_START_M, RovCore
 from umci.camera import Camera, open_camera
 from umci.codecs import compiled, debt
 from umci.config import Node
 from umci.runtime import messages
-from umci.simnet.rov import SEABED_BELOW_START_M, SimRov
 from umci.stack.frame import OPERATOR_ADDRESS, Frame
 from umci.stack.plan import Plan
 from umci.stack.profile import Profile
@@ -145,7 +145,7 @@ class RovAgent:
                     stack.send(Frame(pdu, self.address, OPERATOR_ADDRESS))
 
             stack.deliver = lambda frame: self.rov.receive([frame.payload])
-        self.rov = SimRov(
+        self.rov = RovCore(
             self.clock,
             node,
             params,

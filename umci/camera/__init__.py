@@ -2,7 +2,7 @@
 
 A ROV's camera is what its scenario says (:class:`umci.config.Camera`): ``sim``, a
 camera that renders the seabed from the vehicle's pose
-(:class:`umci.simnet.camera.SeabedCamera`), or anything ``cv2.VideoCapture`` opens —
+(:class:`umci.models.seabed_camera.SeabedCamera`), or anything ``cv2.VideoCapture`` opens —
 a device index, a video file, a stream URL (:class:`umci.camera.video.VideoCamera`).
 The pipeline (:mod:`umci.camera.pipeline`) takes frames from either, codes them with
 DEBT under the current image settings and hands them to the RCP session.
@@ -17,7 +17,7 @@ import numpy as np
 
 from umci import config
 from umci.camera.video import VideoCamera
-from umci.simnet.camera import SeabedCamera
+from umci.models.seabed_camera import SeabedCamera
 from umci.stack.recovery import Position
 
 

@@ -146,7 +146,7 @@ def serve_vehicle(
     """Simulate ``node``'s vehicle (None: one at the origin) on ``connection`` in this thread
     until ``stop`` is set, its true pose on Zenoh when there is a ``session``: the body of
     ``umci vehicle-sim``, and of each vehicle of a pack."""
-    from umci.simnet.vehicle import Vehicle
+    from umci.models.vehicle import Vehicle
     from umci.stack.recovery import Position
     from umci.vehicle.ardusub import ArduSub
     from umci.vehicle.params import Params

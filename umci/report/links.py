@@ -1,7 +1,7 @@
 """The channel's counts rebuilt from a record's ``simnet/events``, and the links section.
 
-The simulated channel (:class:`~umci.simnet.channel.Channel`) counts each direction
-of a link in a :class:`~umci.simnet.channel.DirectionStats` and says each event on
+The simulated channel (:class:`~umci.models.channel.Channel`) counts each direction
+of a link in a :class:`~umci.models.channel.DirectionStats` and says each event on
 its trace; :class:`RecordedMedium` replays those events into the same counts, in the
 same order, and :func:`~umci.simnet.report.links_section` (the simulator's) makes the
 section. So a simulated run's record gives ``umci sim --json``'s ``links`` exactly:
@@ -21,8 +21,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from umci.config import Scenario
+from umci.models.channel import DirectionStats, LossCause
 from umci.runtime.messages import is_finite_number
-from umci.simnet.channel import DirectionStats, LossCause
 
 CAUSES = frozenset(c.value for c in LossCause)
 

@@ -26,12 +26,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from umci.config import Scenario
+from umci.models.channel import mean_std
 from umci.report import paper
 from umci.report.links import RecordedMedium
 from umci.report.load import Record, Stamped
 from umci.report.psnr import Measured
 from umci.runtime.messages import is_finite_number
-from umci.simnet.channel import mean_std
 from umci.simnet.report import (
     RovRecord,
     image_figures,

@@ -1,7 +1,7 @@
 """``umci simnet``: the simulated media of a scenario, in real time, on Zenoh.
 
 Each link of the scenario is the virtual-time simulator's
-:class:`~umci.simnet.channel.Channel` (airtime, modem latency and jitter,
+:class:`~umci.models.channel.Channel` (airtime, modem latency and jitter,
 propagation, range, bit errors, collisions, half duplex, TX FIFO), driven by the
 wall clock (:class:`~umci.runtime.clock.RealTimeClock`) instead of the virtual one.
 What a node's simulated modem transmits arrives on
@@ -33,6 +33,7 @@ import zenoh
 from umci import keys
 from umci.config import Scenario
 from umci.errors import DecodeError
+from umci.models.channel import Channel, link_rng
 from umci.runtime import messages
 from umci.runtime.clock import RealTimeClock
 from umci.runtime.untrusted import (
@@ -42,7 +43,6 @@ from umci.runtime.untrusted import (
     Refusals,
     max_transmission_bytes,
 )
-from umci.simnet.channel import Channel, link_rng
 from umci.simnet.report import direction_report
 from umci.stack.frame import Framing, encode_frame, split_packet
 from umci.stack.recovery import Position

@@ -1,6 +1,6 @@
 """The simulator's scheduler interface on an asyncio loop's clock.
 
-The channel models (:class:`umci.simnet.channel.Channel`) and the protocol sessions
+The channel models (:class:`umci.models.channel.Channel`) and the protocol sessions
 only ask for ``now``, ``at`` and ``after``; in virtual time
 :class:`umci.simnet.scheduler.Scheduler` answers, in real time this does, so the
 same objects run in both. Everything it schedules runs on the loop's thread; other

@@ -38,10 +38,10 @@ from umci.camera import Camera
 from umci.camera.pipeline import ENCODED_CACHE
 from umci.config import Scenario, dump_scenario
 from umci.errors import DecodeError, UmciError
+from umci.models.channel import Trace
 from umci.record.mcap_file import RecordWriter, Sample
 from umci.runtime import messages
 from umci.runtime.operator_feed import LINK_WATCH_S, OperatorFeed, Publication, image_payload
-from umci.simnet.channel import Trace
 from umci.simnet.scheduler import Scheduler
 from umci.stack.operator_session import ImageDelivered, ImageProgress, OperatorEvent
 from umci.stack.recovery import Position
@@ -49,7 +49,7 @@ from umci.stack.recovery import Position
 if TYPE_CHECKING:
     import numpy as np
 
-    from umci.simnet.rov import SimRov
+    from umci.assembly.rov_core import RovCore
 
 Collect = Callable[[str, list[OperatorEvent]], None]
 """``collect(rov, events)``: what the operator's session with a ROV reported."""
@@ -105,7 +105,7 @@ class GroundTruth:
     """
 
     def __init__(
-        self, rov: SimRov, addr: int, key: str, put: Callable[[str, bytes], None], clock: Scheduler
+        self, rov: RovCore, addr: int, key: str, put: Callable[[str, bytes], None], clock: Scheduler
     ):
         """``put(key, payload)`` writes a sample at ``clock``'s time."""
         self.addr = addr
@@ -155,7 +155,7 @@ class SimRecording:
         path: Path,
         scenario: Scenario,
         scheduler: Scheduler,
-        rovs: Mapping[str, SimRov],
+        rovs: Mapping[str, RovCore],
         *,
         typical_s: Mapping[str, float],
         bound_s: Mapping[str, float],

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 from umci.config import Scenario
-from umci.simnet.channel import DirectionStats, mean_std
+from umci.models.channel import DirectionStats, mean_std
 from umci.stack.cycle import is_one_link
 from umci.stack.operator_session import (
     ImageDelivered,
@@ -27,7 +27,7 @@ from umci.stack.operator_session import (
 )
 
 if TYPE_CHECKING:  # the report needs no vehicle, camera or codec to be imported
-    from umci.simnet.rov import SimRov
+    from umci.assembly.rov_core import RovCore
 
 
 @dataclass
@@ -65,7 +65,7 @@ class RovRecord:
 class Recorder:
     """Counts the operator sessions' events per ROV."""
 
-    def __init__(self, rovs: Mapping[str, SimRov], log: Callable[[dict[str, Any]], None]) -> None:
+    def __init__(self, rovs: Mapping[str, RovCore], log: Callable[[dict[str, Any]], None]) -> None:
         self.rovs = rovs
         self.log = log
         self.records = {name: RovRecord() for name in rovs}
@@ -206,7 +206,7 @@ def direction_report(stats: DirectionStats, duration: float) -> dict[str, Any]:
 
 class Medium(Protocol):
     """What the links section needs of one link: a simulated
-    :class:`~umci.simnet.channel.Channel`, or one rebuilt from a record's events."""
+    :class:`~umci.models.channel.Channel`, or one rebuilt from a record's events."""
 
     @property
     def stats(self) -> Mapping[str, DirectionStats]: ...

@@ -2,10 +2,10 @@
 
 Every node is a :class:`~umci.stack.node.NodeStack` (routes, the TDMA of the links it
 masters, per-flow queues) on the virtual clock, and every link a
-:class:`~umci.simnet.channel.Channel`: the same stack objects as ``umci node`` runs
+:class:`~umci.models.channel.Channel`: the same stack objects as ``umci node`` runs
 on the wall clock, with channels in place of Zenoh and modems. The operator's
 sessions are self-clocked end to end (:class:`~umci.stack.poller.OperatorPoller`);
-the ROVs are the same :class:`~umci.simnet.rov.SimRov` objects as in the one-link
+the ROVs are the same :class:`~umci.assembly.rov_core.RovCore` objects as in the one-link
 world. Figures the link models imply (trunks, the status bound, the typical status
 interval) come from :class:`~umci.stack.plan.Plan`.
 """
@@ -16,11 +16,11 @@ import time
 from collections import deque
 from typing import TYPE_CHECKING, Any
 
+from umci.assembly.rov_core import RovCore, node_position
 from umci.config import Scenario
 from umci.errors import ConfigError
-from umci.simnet.channel import Channel, link_rng, mean_std
+from umci.models.channel import Channel, link_rng, mean_std
 from umci.simnet.report import Recorder, links_section, run_header, status_intervals
-from umci.simnet.rov import SimRov, node_position
 from umci.simnet.scheduler import Scheduler
 from umci.simnet.swarm_script import SwarmScript
 from umci.simnet.world import SimOptions
@@ -137,7 +137,7 @@ class SwarmWorld:
             accept_timeout_s=self.plan.accept_timeout_s(name, OperatorParams().accept_timeout_s),
         )
 
-    def _make_rov(self, name: str) -> SimRov:
+    def _make_rov(self, name: str) -> RovCore:
         stack = self.stacks[name]
 
         def send(pdus: list[bytes]) -> None:
@@ -151,7 +151,7 @@ class SwarmWorld:
             recovery=RecoveryParams(timeout_s=self.plan.heartbeat_timeout_s(name)),
         )
         spec = self.scenario.node(name)
-        rov = SimRov(self.scheduler, spec, params, seed=self.options.seed, send=send, log=self.log)
+        rov = RovCore(self.scheduler, spec, params, seed=self.options.seed, send=send, log=self.log)
 
         def deliver(frame: Frame) -> None:
             self._command_delay(name, frame.payload)

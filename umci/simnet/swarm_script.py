@@ -21,8 +21,8 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from umci.assembly.rov_core import node_position
 from umci.errors import ConfigError
-from umci.simnet.rov import node_position
 from umci.stack.orders import (
     DEFAULT_IMAGE_BYTES,
     GoTo,

@@ -2,7 +2,7 @@
 
 The nodes are the protocol core's sessions (:mod:`umci.stack.operator_session`,
 :mod:`umci.stack.rov_session`) driven by the scheduler's clock; frames cross
-:class:`umci.simnet.channel.Channel`; each ROV has a :class:`Vehicle` that its
+:class:`umci.models.channel.Channel`; each ROV has a :class:`Vehicle` that its
 orders move and a :class:`SeabedCamera` whose views DEBT encodes with the current
 image settings. The operator follows a script (:class:`OperatorScript`): sticks
 over time, image settings, GoTo orders, a cancel, and a drive out of range that
@@ -21,12 +21,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from umci.assembly.rov_core import RovCore, node_position
 from umci.config import ModemModel, Node, Scenario
 from umci.errors import ConfigError
+from umci.models.channel import Channel, link_rng
 from umci.simnet import SCRIPTS
-from umci.simnet.channel import Channel, link_rng
 from umci.simnet.report import Recorder, links_section, run_header
-from umci.simnet.rov import SimRov, node_position
 from umci.simnet.scheduler import Scheduler
 from umci.stack.cycle import OneLink, OperatorCycle, is_one_link
 from umci.stack.frame import OPERATOR_ADDRESS, Framing
@@ -78,14 +78,14 @@ class SimOptions:
                 "ber": self.ber, "duration_s": self.duration_s}  # fmt: skip
 
 
-def _sim_rov(world: World, node: Node) -> SimRov:
+def _sim_rov(world: World, node: Node) -> RovCore:
     """A ROV whose PDUs go straight onto the world's one link."""
 
     def send(pdus: list[bytes]) -> None:
         if pdus:
             world.channel.send(node.name, *world.link.packet(pdus, node.address, OPERATOR_ADDRESS))
 
-    return SimRov(
+    return RovCore(
         world.scheduler,
         node,
         world.link.rov_params(),
@@ -235,7 +235,7 @@ class World:
             model = model.model_copy(update={"ber": options.ber})
         if self.profile.framing is Framing.PAPER and len(scenario.rovs) != 1:
             raise ConfigError("the paper profile's frames carry no address: one ROV only")
-        self.rovs: dict[str, SimRov] = {}
+        self.rovs: dict[str, RovCore] = {}
         self.channel = Channel(
             link.name,
             model,

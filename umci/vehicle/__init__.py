@@ -4,5 +4,5 @@
 arming state and the failsafes, with no sockets (messages and the time in, messages
 out); :mod:`~umci.vehicle.params` is its parameter table; :mod:`~umci.vehicle.sim`
 runs it in real time on a pymavlink connection with the shared vehicle model of
-:mod:`umci.simnet.vehicle`.
+:mod:`umci.models.vehicle`.
 """

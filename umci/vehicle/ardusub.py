@@ -4,7 +4,7 @@
 (heartbeats, modes, arming, MANUAL_CONTROL, GUIDED position targets, stream rates and
 message requests, AUTOPILOT_VERSION, parameters) the way ArduSub does, to a ground
 station of any system id, drives the shared vehicle model
-(:class:`umci.simnet.vehicle.Vehicle`) and, from :meth:`ArduSub.tick`, emits the
+(:class:`umci.models.vehicle.Vehicle`) and, from :meth:`ArduSub.tick`, emits the
 heartbeat, the telemetry streams and the failsafes' STATUSTEXTs. Because nothing here
 touches a socket, every rule can be tested by handing it pymavlink message objects;
 :mod:`umci.vehicle.sim` puts it on a connection.
@@ -23,7 +23,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from umci.simnet.vehicle import Effort, Hold, Vehicle
+from umci.models.vehicle import Effort, Hold, Vehicle
 from umci.stack.recovery import Position
 from umci.vehicle.params import (
     ARMING_CHECK_ALL,

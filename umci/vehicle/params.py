@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from umci.errors import UmciError
-from umci.simnet.vehicle import Axis, VehicleParams
+from umci.models.vehicle import Axis, VehicleParams
 
 #: Failsafe actions of FS_PILOT_INPUT and FS_GCS_ENABLE.
 FS_DISABLED, FS_WARN, FS_DISARM = 0, 1, 2

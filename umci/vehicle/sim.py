@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from umci.errors import UmciError
-from umci.simnet.vehicle import Vehicle
+from umci.models.vehicle import Vehicle
 from umci.vehicle.ardusub import ArduSub
 
 log = logging.getLogger("umci.vehicle")

@@ -3,7 +3,7 @@
 The same object serves the one-link world (:mod:`umci.simnet.world`), the
 multi-hop one (:mod:`umci.simnet.swarm`) and the real-time ROV agent
 (:mod:`umci.agents.rov`): they differ in how the PDUs it sends travel (the
-``send`` callback), how received PDUs reach it (:meth:`SimRov.receive`), and what
+``send`` callback), how received PDUs reach it (:meth:`RovCore.receive`), and what
 flies: the built-in model (:class:`ModelPilot`, stepped here) or, in real time,
 ArduSub or ``umci vehicle-sim`` over MAVLink (:class:`umci.agents.autopilot.Autopilot`).
 Both are a :class:`Pilot`: the session's events become the same calls.
@@ -20,8 +20,8 @@ from umci.camera import Camera
 from umci.camera.pipeline import ImagePipeline
 from umci.config import Camera as CameraConfig
 from umci.config import Node
-from umci.simnet.camera import SeabedCamera
-from umci.simnet.vehicle import Vehicle
+from umci.models.seabed_camera import SeabedCamera
+from umci.models.vehicle import Vehicle
 from umci.stack.clock import Clock
 from umci.stack.orders import (
     DEFAULT_IMAGE_BYTES,
@@ -133,7 +133,7 @@ def node_position(node: Node) -> Position:
     return Position(node.pose.north_m, node.pose.east_m, node.pose.down_m)
 
 
-class SimRov:
+class RovCore:
     """One ROV: its session, vehicle and camera."""
 
     def __init__(

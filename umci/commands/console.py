@@ -13,11 +13,10 @@ from umci.commands.runtime import (
     _scenario_argument,
     _session_arguments,
     _stop_on_signals,
-    announce,
-    serve_on_loop,
 )
 from umci.console.address import DEFAULT_LISTEN
 from umci.errors import UmciError
+from umci.runtime.node_host import announce, serve_on_loop
 from umci.runtime.zsession import DEFAULT_ENDPOINT
 
 #: The line ``umci console`` prints once it listens.

@@ -4,7 +4,7 @@
 simulated vehicle: 51 for FLEET14, each with its own interpreter, Zenoh session and,
 for the nodes, DEBT's compiled kernels and a camera's seabed, 5.8 GB in all. A pack
 runs several of them as threads of one process on one Zenoh session, each member with
-the very body of its own command (:func:`~umci.commands.runtime.serve_node`, the
+the very body of its own command (:func:`~umci.runtime.node_host.serve_node`, the
 simulated modem's :meth:`~umci.links.sim.SimLink.run`,
 :func:`~umci.commands.vehicle.serve_vehicle`): the same keys, the same stacks, the
 same code; what the members share is the interpreter, the libraries and the session.
@@ -29,7 +29,6 @@ from typing import Any
 
 from umci import config
 from umci.commands.runtime import (
-    NodeOptions,
     _client,
     _logging,
     _node_on_link,
@@ -38,10 +37,10 @@ from umci.commands.runtime import (
     _session_arguments,
     _state_dir,
     _stop_on_signals,
-    serve_node,
     wait_for_coder_argument,
 )
 from umci.errors import UmciError
+from umci.runtime.node_host import NodeOptions, serve_node
 
 log = logging.getLogger("umci.pack")
 

@@ -15,9 +15,9 @@ from umci.commands.runtime import (
     _scenario_argument,
     _session_arguments,
     _stop_on_signals,
-    announce,
 )
 from umci.errors import UmciError
+from umci.runtime.node_host import announce
 
 #: How often the recorder says how far it got, on stderr.
 PROGRESS_S = 10.0

@@ -11,9 +11,9 @@ from umci.commands.runtime import (
     _logging,
     _session_arguments,
     _stop_on_signals,
-    announce,
 )
 from umci.errors import UmciError
+from umci.runtime.node_host import announce
 
 
 def register(subparsers: Any) -> None:

@@ -10,13 +10,13 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from umci import config
 from umci.console.address import DEFAULT_LISTEN
 from umci.errors import UmciError
+from umci.runtime.node_host import NodeOptions, serve_node, serve_on_loop
 from umci.runtime.zsession import DEFAULT_ENDPOINT, ROUTER_ENDPOINT
 
 log = logging.getLogger("umci")
@@ -164,30 +164,6 @@ def _run_on_loop(
         session.close()
 
 
-def serve_on_loop(
-    body: Callable[[asyncio.AbstractEventLoop, asyncio.Event], Any], stop: threading.Event
-) -> None:
-    """Run the coroutine ``body(loop, done)`` on a new asyncio loop in this thread; ``done``
-    is set once ``stop`` is. ``stop`` is set when ``body`` ends, however it ends, so that
-    the members of a pack (``umci pack``) end together.
-
-    The loop is the thread's own: a pack runs one per node, each in its thread, the
-    same code as a node in its own process."""
-
-    async def main() -> None:
-        loop = asyncio.get_running_loop()
-        done = asyncio.Event()
-        waiter = loop.run_in_executor(None, stop.wait)
-        waiter.add_done_callback(lambda _: done.set())
-        try:
-            await body(loop, done)
-        finally:
-            stop.set()  # the waiter returns, and the loop's executor can shut down
-            await waiter
-
-    asyncio.run(main())
-
-
 def _scenario(args: argparse.Namespace) -> config.Scenario:
     return config.load_scenario(args.config) if args.config else config.load_default()
 
@@ -198,13 +174,6 @@ def _stop_on_signals() -> threading.Event:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     return stop
-
-
-def announce(line: str) -> None:
-    """Print ``line`` and its end in one write: the members of a pack print from their
-    threads, and ``print`` writes a text and its newline apart."""
-    sys.stdout.write(f"{line}\n")
-    sys.stdout.flush()
 
 
 def _logging(threads: bool = False) -> None:
@@ -284,14 +253,6 @@ def run_link_sim(args: argparse.Namespace) -> int:
     return 0
 
 
-#: What a frame spends between a node and the air in real time, each way, that the
-#: TDMA slots allow for: the Zenoh hops to the plugin (about 1 ms each, 2.2 ms at the
-#: 99th percentile), a serial line and a modem emulator's or the channel service's
-#: handling, with room for a loaded machine's scheduling. Every node of a swarm must
-#: use the same value: it sets the slots and, through them, the timeouts.
-IO_LATENCY_S = 0.025
-
-
 def register_node(subparsers: Any) -> None:
     """Add ``umci node``."""
     node = subparsers.add_parser(
@@ -354,65 +315,6 @@ def run_node(args: argparse.Namespace) -> int:
     finally:
         session.close()
     return 0
-
-
-@dataclass(frozen=True)
-class NodeOptions:
-    """What ``umci node`` takes beyond the scenario and the node's name."""
-
-    seed: int = 1
-    builtin_vehicle: bool = False
-    state_dir: Path | None = None
-    #: False: never compile the image coder, wait for the process that does.
-    compile_coder: bool = True
-
-
-def serve_node(
-    scenario: config.Scenario,
-    name: str,
-    session: Any,
-    stop: threading.Event,
-    options: NodeOptions,
-) -> None:
-    """Run the node ``name`` on ``session`` in this thread until ``stop`` is set: the body
-    of ``umci node``, and of each node of a pack."""
-    from umci.agents.node import NodeLinks
-    from umci.stack.plan import Plan
-    from umci.stack.profile import DEFAULT
-
-    spec = scenario.node(name)
-    plan = Plan(scenario, DEFAULT, io_latency_s=IO_LATENCY_S)
-
-    async def serve(loop: asyncio.AbstractEventLoop, done: asyncio.Event) -> None:
-        links = NodeLinks(scenario, plan, spec.name, session, loop, DEFAULT)
-        agent: Any
-        if spec.role.value == "operator":
-            from umci.agents.operator import OperatorAgent
-
-            agent = OperatorAgent(plan, DEFAULT, session, links)
-        else:
-            from umci.agents.rov import RovAgent
-
-            agent = RovAgent(
-                plan, DEFAULT, spec, session, links, seed=options.seed,
-                builtin_vehicle=options.builtin_vehicle, state_dir=options.state_dir,
-                compile_coder=options.compile_coder,
-            )  # fmt: skip
-        agent.start()
-        links.start()
-        if links.stack is None:
-            medium = f"the operator's fixed cycle on {links.names[0]}"
-        else:
-            downlinks = ", ".join(links.stack.links) or "none"
-            medium = f"masters {downlinks}, upstream {links.stack.up or 'none'}"
-        announce(f"umci node: {spec.name} ({spec.role.value}), {medium}")
-        try:
-            await done.wait()
-        finally:
-            agent.close()
-            links.close()
-
-    serve_on_loop(serve, stop)
 
 
 def _state_dir() -> Path:

@@ -19,9 +19,9 @@ from umci.commands.runtime import (
     _scenario_argument,
     _session_arguments,
     _stop_on_signals,
-    announce,
 )
 from umci.errors import UmciError
+from umci.runtime.node_host import announce
 
 #: Where ArduSub SITL behind MAVProxy, and QGroundControl, expect a vehicle.
 DEFAULT_MAVLINK = "udpout:127.0.0.1:14550"

@@ -109,7 +109,7 @@ def run_swarm(
 def warm_load(venv: Path) -> float:
     """What a process takes to warm the coder up from the warm cache (seconds)."""
     out = subprocess.run(
-        [str(venv / "bin" / "python"), "-m", "umci.codecs.compiled"],
+        [str(venv / "bin" / "python"), "-m", "umci.codecs.warm_up"],
         capture_output=True,
         text=True,
         check=True,

@@ -284,7 +284,7 @@ def test_each_half_of_a_parallel_compile_runs_alone_without_the_lock(
     """The helpers run while their parent holds the exclusive lock: they must not wait
     for it (they would wait for ever), nor say anything but their exit status."""
     result = subprocess.run(
-        [sys.executable, "-m", "umci.codecs.compiled", "--part", part],
+        [sys.executable, "-m", "umci.codecs.warm_up", "--part", part],
         capture_output=True, text=True, timeout=PATIENCE_S, cwd=ROOT,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -294,7 +294,7 @@ def test_each_half_of_a_parallel_compile_runs_alone_without_the_lock(
 
 def test_the_warm_up_child_refuses_an_unknown_argument() -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "umci.codecs.compiled", "--part", "everything"],
+        [sys.executable, "-m", "umci.codecs.warm_up", "--part", "everything"],
         capture_output=True, text=True, timeout=PATIENCE_S, cwd=ROOT,
     )  # fmt: skip
     assert result.returncode == 2

@@ -14,7 +14,7 @@ This is the codecs' only I/O, and it is numba's own: where the cache lives is
 numba's choice (the package's ``__pycache__``, ``NUMBA_CACHE_DIR`` when set, or a
 user-wide directory when neither is writable), read from the kernels themselves.
 
-``python -m umci.codecs.compiled`` warms the coder up and prints what it does as
+``python -m umci.codecs.warm_up`` warms the coder up and prints what it does as
 JSON lines (``umci swarm`` starts it first, and shows the progress).
 """
 
@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import json
 import logging
 import os
 import subprocess
@@ -32,7 +31,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 from numba.core.registry import CPUDispatcher
 
@@ -219,59 +218,14 @@ PARTS = ("encoder", "decoder")
 
 def compile_in_parallel() -> None:
     """Compile the encoder's kernels and the decoder's in two processes at once (by
-    ``python -m umci.codecs.compiled --part``), for the holder of the exclusive lock.
+    ``python -m umci.codecs.warm_up --part``), for the holder of the exclusive lock.
 
     They share a few kernels, and numba writes an index whole but as read before the
     compile, so one half may drop the other's entry for a shared kernel: the caller
     then runs every kernel itself, in a process that has not compiled any, which
     loads what the halves cached and compiles (and caches) anything missing."""
-    command = [sys.executable, "-m", "umci.codecs.compiled", "--part"]
+    command = [sys.executable, "-m", "umci.codecs.warm_up", "--part"]
     helpers = [subprocess.Popen([*command, part]) for part in PARTS]
     failed = [part for part, helper in zip(PARTS, helpers, strict=True) if helper.wait() != 0]
     if failed:  # the caller's own run compiles what is missing, and raises what fails
         log.warning("the %s half of the parallel compile failed", " and ".join(failed))
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Warm the coder up and say so on stdout, one JSON object a line: ``phase`` events
-    (``compiling`` carries the index files, for a progress count, and the time it began
-    on the wall clock), then ``done`` with the seconds it took. A cold cache is compiled
-    in two processes at once when there are two cores. With ``--part encoder`` or
-    ``--part decoder``: run that half's kernels and nothing else, without the lock (the
-    helpers of :func:`compile_in_parallel`)."""
-    # Run as ``python -m``, this file is ``__main__``: the module debt calls is the
-    # package's, with its own Phase, so this uses that one throughout.
-    from umci.codecs import compiled, debt
-
-    args = sys.argv[1:] if argv is None else argv
-    if args[:1] == ["--part"] and args[1:] in (["encoder"], ["decoder"]):
-        (debt.exercise_encoder if args[1] == "encoder" else debt.exercise_decoder)()
-        return 0
-    if args:
-        print(f"usage: python -m umci.codecs.compiled [--part {{{','.join(PARTS)}}}]",
-              file=sys.stderr)  # fmt: skip
-        return 2
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    started = time.monotonic()
-
-    def say(event: dict[str, Any]) -> None:
-        print(json.dumps(event), flush=True)
-
-    def report(phase: compiled.Phase) -> None:
-        event: dict[str, Any] = {"phase": phase.value}
-        if phase is compiled.Phase.COMPILING:
-            found = compiled.cache()
-            event |= {
-                "since": time.time(),
-                "indexes": [] if found is None else [str(p) for p in found.indexes],
-                "estimate_s": compiled.COLD_COMPILE_S,
-            }
-        say(event)
-
-    done = debt.warm_up(report, parallel=len(os.sched_getaffinity(0)) > 1)
-    say({"phase": "done", "compiled": done, "seconds": round(time.monotonic() - started, 3)})
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -149,6 +149,7 @@ def write_video(path: Path, frames: int, width: int, height: int) -> None:
     writer.release()
 
 
+@pytest.mark.realtime
 def test_a_video_file_gives_frames_of_the_configured_size(tmp_path: Path) -> None:
     path = tmp_path / "dive.avi"
     write_video(path, frames=20, width=640, height=360)  # 16:9 into a 4:3 camera
@@ -169,6 +170,7 @@ def test_a_video_file_gives_frames_of_the_configured_size(tmp_path: Path) -> Non
         camera.close()
 
 
+@pytest.mark.realtime
 def test_a_missing_source_is_reported_and_opened_once_it_appears(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

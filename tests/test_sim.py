@@ -131,7 +131,7 @@ def test_default_profile_beats_the_paper_at_the_papers_bit_error_rate() -> None:
     }
     paper, default = runs["paper"], runs["default"]
     ratio = default["images"]["bluerov"]["goodput_bps"] / paper["images"]["bluerov"]["goodput_bps"]
-    assert ratio >= 2.3
+    assert ratio >= 2.5  # the target (docs/simulator.md); 2.55x over an hour
     assert default["cycle_ms"] <= paper["cycle_ms"] == 640
     assert default["frames_repaired"] > 0
 

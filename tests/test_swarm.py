@@ -25,7 +25,7 @@ def test_every_rov_reports_and_sends_images_within_the_bound(mission: dict[str, 
         "relay": 1, "iv1": 2, "iv2": 3, "inspector": 2, "scout": 3,
     }  # fmt: skip
     for name, rov in rovs.items():
-        assert rov["status_interval_s_max"] <= 1.5 * rov["status_interval_bound_s"], name
+        assert rov["status_interval_s_max"] <= rov["status_interval_bound_s"], name
         assert rov["images_delivered"] > 0, name
         assert rov["command_delay_ms_mean"] > 0, name
 

@@ -157,6 +157,7 @@ def statuses_keep_coming(watch: Listener, kids: Children, more: int = 2) -> None
     assert wait_for(lambda: len(watch.got[STATUS]) >= seen + more, timeout=30), kids.dead()
 
 
+@pytest.mark.realtime
 def test_a_megabyte_tx_is_refused_and_the_link_carries_on(
     merbots: tuple[Children, Listener],
 ) -> None:
@@ -175,6 +176,7 @@ def test_a_megabyte_tx_is_refused_and_the_link_carries_on(
     assert kids.dead() == {}
 
 
+@pytest.mark.realtime
 def test_garbage_and_bursts_on_every_key_kind_are_refused_and_survived(
     merbots: tuple[Children, Listener],
 ) -> None:
@@ -275,6 +277,7 @@ def crosses(watch: Listener, link: str, sender: str, receiver: str, payload: byt
     return False
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize(("link", "sender", "receiver", "kind"), SERIAL)
 def test_the_serial_plugins_refuse_a_megabyte_tx_and_survive_a_burst(
     serial: tuple[Children, Listener], link: str, sender: str, receiver: str, kind: str

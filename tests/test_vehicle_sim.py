@@ -539,6 +539,7 @@ def test_the_heartbeat_is_a_disarmed_submarine_on_ardupilot_in_manual(
     assert beat.get_srcSystem() == 1
 
 
+@pytest.mark.realtime
 def test_modes_round_trip_with_acks(start: Callable[..., Started]) -> None:
     gcs = start().gcs
     for mode in (Mode.ALT_HOLD, Mode.STABILIZE, Mode.POSHOLD):
@@ -557,6 +558,7 @@ def test_modes_round_trip_with_acks(start: Callable[..., Started]) -> None:
     gcs.heartbeat_shows(Mode.GUIDED, armed=False)
 
 
+@pytest.mark.realtime
 def test_another_ground_station_arms_and_disarms_and_no_gcs_failsafe_fires(
     start: Callable[..., Started],
 ) -> None:
@@ -580,6 +582,7 @@ def drive(gcs: Gcs, sticks: tuple[int, int, int, int], seconds: float) -> None:
     gcs.pump(lambda: False, seconds)
 
 
+@pytest.mark.realtime
 def test_manual_control_drives_forward_and_turns(start: Callable[..., Started]) -> None:
     gcs = start().gcs
     gcs.sticks = (0, 0, 500, 0)
@@ -601,6 +604,7 @@ def test_manual_control_drives_forward_and_turns(start: Callable[..., Started]) 
     assert attitude.yawspeed > 0
 
 
+@pytest.mark.realtime
 def test_guided_reaches_the_position_target(start: Callable[..., Started]) -> None:
     gcs = start().gcs
     gcs.sticks = (0, 0, 500, 0)  # the agent keeps streaming neutral sticks in GUIDED
@@ -620,6 +624,7 @@ def test_guided_reaches_the_position_target(start: Callable[..., Started]) -> No
     gcs.wait("VFR_HUD", timeout=5.0, where=lambda m: m.heading == 90)
 
 
+@pytest.mark.realtime
 def test_the_pilot_input_failsafe_disarms_when_manual_control_stops(
     start: Callable[..., Started],
 ) -> None:
@@ -650,6 +655,7 @@ def test_a_malformed_connection_string_is_one_clear_error() -> None:
     assert "out of range" in result.stderr
 
 
+@pytest.mark.realtime
 def test_with_a_name_it_publishes_its_true_pose_on_zenoh(
     start: Callable[..., Started], zenoh_router: str, zenoh_client: Any
 ) -> None:
@@ -683,6 +689,7 @@ def mavproxy() -> str | None:
     return str(beside) if beside.exists() else shutil.which("mavproxy.py")
 
 
+@pytest.mark.realtime
 @pytest.mark.skipif(mavproxy() is None, reason="MAVProxy is not installed (pip install MAVProxy)")
 def test_through_mavproxy_a_gcs_sees_the_submarine_changes_mode_arms_and_drives(
     tmp_path: Path,

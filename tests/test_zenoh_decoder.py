@@ -105,6 +105,7 @@ class LineReader:
             return None
 
 
+@pytest.mark.realtime
 def test_zenoh_cli_subscribe_prints_decoded_frames(
     zenoh_router: str, zenoh_client: zenoh.Session
 ) -> None:

@@ -94,7 +94,7 @@ KEEPER = ["/bin/sh", "-c", "read line; kill -s KILL 0"]
 PR_SET_PDEATHSIG = 1
 #: The child that compiles (or loads) DEBT's kernels, started before any node; it says
 #: what it does as JSON lines on stdout (:func:`umci.codecs.compiled.main`).
-WARM_UP = [sys.executable, "-m", "umci.codecs.compiled"]
+WARM_UP = [sys.executable, "-m", "umci.codecs.warm_up"]
 #: How much lower the warm-up child's priority is than the nodes' (``nice``).
 WARM_UP_NICE = 10
 #: The console's niceness: a person's screen can wait a few milliseconds for a slot,

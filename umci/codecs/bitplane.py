@@ -27,6 +27,10 @@ chooses), so their control flow cannot drift apart.
 
 Compiled with numba: about a hundred thousand context-coded decisions per image are
 far too many for the Python interpreter within the 50 ms an image may take.
+
+Longer than the project's 500-line guide on purpose: the range coder, the contexts
+and the three passes are one compiled unit whose order of decisions the encoder and
+the decoder must follow alike; split, that order would be spread over modules.
 """
 
 from __future__ import annotations

@@ -89,7 +89,7 @@ def cache() -> Cache | None:
     them: the lock then goes to the user's cache directory and a warm cache looks cold,
     which costs a process only the exclusive lock's wait, never a wrong result."""
     try:
-        caches = [kernel._cache for kernel in kernels()]
+        caches = [kernel._cache for kernel in kernels()]  # type: ignore[attr-defined]
         return Cache(
             Path(caches[0]._cache_path), tuple(Path(c._cache_file._index_path) for c in caches)
         )
@@ -102,7 +102,10 @@ def is_warm() -> bool:
     written by this numba, for the source file as it is now (a changed source or
     another numba version is a cold cache, which numba would compile again)."""
     try:
-        return all(kernel._cache._cache_file._load_index() for kernel in kernels())
+        return all(
+            kernel._cache._cache_file._load_index()  # type: ignore[attr-defined]
+            for kernel in kernels()
+        )
     except AttributeError:  # numba's private cache API changed: see cache()
         return False
 

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from umci.codecs import bitplane, compiled, priors, wavelet
-from umci.codecs.debt_header import (  # noqa: F401 (the coder's names, as before)
+from umci.codecs.debt_header import (
     FRACTION_BITS,
     HEADER,
     MAX_LEVELS,
@@ -46,6 +46,20 @@ from umci.codecs.debt_header import (  # noqa: F401 (the coder's names, as befor
     read_header,
 )
 from umci.errors import DecodeError, EncodeError
+
+#: The coder's interface: its functions and the stream's names a caller needs (the
+#: header's limits and types, declared in :mod:`umci.codecs.debt_header`).
+__all__ = [
+    "FRACTION_BITS", "HEADER", "MAX_LEVELS", "MAX_ROIS", "MAX_SHIFT", "MAX_SIDE",
+    "MAX_SIZE", "ROI_RECT", "ROI_RINGS", "ROI_RING_STEP", "STEP_GAIN", "VERSION",
+    "WARM_UP_STREAM", "Rect", "StreamInfo", "context_tallies", "decode", "default_levels",
+    "encode", "exercise_decoder", "exercise_encoder", "max_levels", "max_top",
+    "pack_header", "read_header", "roi_shifts", "warm_up", "warm_up_image",
+]  # fmt: skip
+
+#: Where a subband lies: its component, and its rows and columns in the component's
+#: wavelet plane (top, left, height, width).
+Region = tuple[int, int, int, int, int]
 
 #: Rings of coefficients around an ROI's map that get a partial shift, and how much
 #: less each ring gets (see roi_shifts).
@@ -96,9 +110,12 @@ def _check_roi(roi: Sequence[Rect] | None, width: int, height: int) -> tuple[Rec
     return rects  # type: ignore[return-value]
 
 
-def _band_table(shapes: list[tuple[int, int]], levels: list[int]) -> tuple[np.ndarray, list]:
+def _band_table(
+    shapes: list[tuple[int, int]], levels: list[int]
+) -> tuple[np.ndarray, list[Region]]:
     """The coder's subband table for components of ``shapes``; also each band's region."""
-    rows, regions = [], []
+    rows: list[list[int]] = []
+    regions: list[Region] = []
     offset = 0
     for comp, ((h, w), lv) in enumerate(zip(shapes, levels, strict=True)):
         first = len(rows)
@@ -202,7 +219,8 @@ def context_tallies(image: np.ndarray, max_bytes: int, *, mono: bool = True) -> 
     """
     ctx = bitplane.new_contexts()
     _encode(image, max_bytes, None, 0, mono, None, ctx)
-    return ctx[:, 2:].copy()
+    tallies: np.ndarray = ctx[:, 2:].copy()
+    return tallies
 
 
 def _encode(
@@ -238,7 +256,7 @@ def _encode(
     coeffs = [wavelet.forward(p, n) for p, n in zip(planes, comp_levels, strict=True)]
     shift = roi_shift if rects else 0
     shifts = [
-        roi_shifts(_component_rects(rects, c), *p.shape, n, shift) if shift else None
+        roi_shifts(_component_rects(rects, c), p.shape[0], p.shape[1], n, shift) if shift else None
         for c, (p, n) in enumerate(zip(planes, comp_levels, strict=True))
     ]
     mag, sign = _quantise(coeffs, regions, shifts)
@@ -248,7 +266,7 @@ def _encode(
 
 
 def _quantise(
-    coeffs: list[np.ndarray], regions: list, shifts: list
+    coeffs: list[np.ndarray], regions: list[Region], shifts: list[list[np.ndarray] | None]
 ) -> tuple[np.ndarray, np.ndarray]:
     """Flat integer magnitudes (ROI scaled up) and signs, band after band."""
     mags, signs = [], []
@@ -258,8 +276,9 @@ def _quantise(
         band_of_comp[comp] = k + 1
         c = coeffs[comp][y : y + bh, x : x + bw]
         m = np.floor(np.abs(c) * (1 << FRACTION_BITS) + 0.5).astype(np.int64)
-        if shifts[comp] is not None:
-            m <<= shifts[comp][k]
+        shift = shifts[comp]
+        if shift is not None:
+            m <<= shift[k]
         mags.append(m.ravel())
         signs.append(np.where(c < 0, -1, 1).astype(np.int8).ravel())
     return np.concatenate(mags), np.concatenate(signs)
@@ -339,11 +358,17 @@ def decode(data: bytes, *, max_size: tuple[int, int] = MAX_SIZE) -> np.ndarray:
 
 
 def _dequantise(
-    values: np.ndarray, regions: list, shapes: list, comp_levels: list[int], info: StreamInfo
+    values: np.ndarray,
+    regions: list[Region],
+    shapes: list[tuple[int, int]],
+    comp_levels: list[int],
+    info: StreamInfo,
 ) -> list[np.ndarray]:
     coeffs = [np.zeros(s) for s in shapes]
     shifts = [
-        roi_shifts(_component_rects(info.roi, c), *s, n, info.roi_shift) if info.roi_shift else None
+        roi_shifts(_component_rects(info.roi, c), s[0], s[1], n, info.roi_shift)
+        if info.roi_shift
+        else None
         for c, (s, n) in enumerate(zip(shapes, comp_levels, strict=True))
     ]
     pos = 0
@@ -353,14 +378,15 @@ def _dequantise(
         band_of_comp[comp] = k + 1
         block = values[pos : pos + bh * bw].reshape(bh, bw)
         pos += bh * bw
-        if shifts[comp] is not None:
-            block = block / (1 << shifts[comp][k])
+        shift = shifts[comp]
+        if shift is not None:
+            block = block / (1 << shift[k])
         coeffs[comp][y : y + bh, x : x + bw] = block
     return [wavelet.inverse(c, n) + 128.0 for c, n in zip(coeffs, comp_levels, strict=True)]
 
 
 def _to_image(planes: list[np.ndarray], info: StreamInfo) -> np.ndarray:
-    pixels = [np.clip(np.rint(p), 0, 255).astype(np.uint8) for p in planes]
+    pixels: list[np.ndarray] = [np.clip(np.rint(p), 0, 255).astype(np.uint8) for p in planes]
     if not info.colour:
         return pixels[0]
     size = (info.width, info.height)

@@ -39,7 +39,7 @@ def zenoh_config(
     """A Zenoh configuration: from ``config_file`` if given, then the options on top."""
     if config_file is not None:
         try:
-            conf = zenoh.Config.from_file(str(config_file))
+            conf: zenoh.Config = zenoh.Config.from_file(str(config_file))
         except Exception as exc:  # zenoh raises its own ZError with the parser's message
             raise UmciError(f"{config_file}: not a Zenoh configuration: {exc}") from None
     else:

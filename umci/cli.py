@@ -16,25 +16,36 @@ from umci.commands import config as config_cmd
 from umci.commands import console as console_cmd
 from umci.commands import debt as debt_cmd
 from umci.commands import frame as frame_cmd
+from umci.commands import link as link_cmd
+from umci.commands import modem_emu as modem_emu_cmd
+from umci.commands import node as node_cmd
 from umci.commands import pack as pack_cmd
 from umci.commands import record as record_cmd
 from umci.commands import replay as replay_cmd
 from umci.commands import report as report_cmd
-from umci.commands import runtime as runtime_cmd
+from umci.commands import router as router_cmd
 from umci.commands import sim as sim_cmd
-from umci.commands import vehicle as vehicle_cmd
+from umci.commands import simnet as simnet_cmd
+from umci.commands import swarm as swarm_cmd
+from umci.commands import vehicle_sim as vehicle_sim_cmd
 from umci.errors import UmciError
 
 #: Exit status of a run stopped by a user error.
 EXIT_USAGE = 2
 
+#: The command modules, in the order ``umci --help`` lists them.
 _COMMANDS = (
     frame_cmd,
     config_cmd,
     debt_cmd,
     sim_cmd,
-    runtime_cmd,
-    vehicle_cmd,
+    node_cmd,
+    swarm_cmd,
+    router_cmd,
+    simnet_cmd,
+    link_cmd,
+    modem_emu_cmd,
+    vehicle_sim_cmd,
     pack_cmd,
     console_cmd,
     record_cmd,

@@ -7,12 +7,12 @@ import asyncio
 import os
 from typing import Any
 
-from umci.commands.runtime import (
-    _logging,
-    _scenario,
-    _scenario_argument,
-    _session_arguments,
-    _stop_on_signals,
+from umci.commands.common import (
+    scenario_argument,
+    scenario_from_args,
+    session_arguments,
+    setup_logging,
+    stop_on_signals,
 )
 from umci.console.address import DEFAULT_LISTEN
 from umci.errors import UmciError
@@ -39,7 +39,7 @@ def register(subparsers: Any) -> None:
             "Stops on Ctrl-C or SIGTERM."
         ),
     )
-    _scenario_argument(console)
+    scenario_argument(console)
     console.add_argument(
         "--listen",
         default=DEFAULT_LISTEN,
@@ -50,7 +50,7 @@ def register(subparsers: Any) -> None:
     console.add_argument(
         "--swarm", help="the swarm to show (default: the scenario's; e.g. a replay's name)"
     )
-    _session_arguments(console)
+    session_arguments(console)
     console.set_defaults(func=run_console)
 
 
@@ -62,8 +62,8 @@ def run_console(args: argparse.Namespace) -> int:
     from umci.console.server import Console, serve
     from umci.runtime.zsession import open_session
 
-    _logging()
-    scenario = _scenario(args)
+    setup_logging()
+    scenario = scenario_from_args(args)
     try:
         host, port = parse_listen(args.listen)
         swarm = keys.check_name(args.swarm, "swarm") if args.swarm else scenario.swarm
@@ -83,7 +83,7 @@ def run_console(args: argparse.Namespace) -> int:
         await serve(console, address, session, done, ready)
 
     try:
-        serve_on_loop(body, _stop_on_signals())
+        serve_on_loop(body, stop_on_signals())
     except OSError as exc:
         raise UmciError(str(exc)) from None
     return 0

@@ -6,7 +6,7 @@ for the nodes, DEBT's compiled kernels and a camera's seabed, 5.8 GB in all. A p
 runs several of them as threads of one process on one Zenoh session, each member with
 the very body of its own command (:func:`~umci.runtime.node_host.serve_node`, the
 simulated modem's :meth:`~umci.links.sim.SimLink.run`,
-:func:`~umci.commands.vehicle.serve_vehicle`): the same keys, the same stacks, the
+:func:`~umci.commands.vehicle_sim.serve_vehicle`): the same keys, the same stacks, the
 same code; what the members share is the interpreter, the libraries and the session.
 
 It is for simulation on one computer only. A real deployment keeps a process per
@@ -28,15 +28,15 @@ from pathlib import Path
 from typing import Any
 
 from umci import config
-from umci.commands.runtime import (
-    _client,
-    _logging,
-    _node_on_link,
-    _scenario,
-    _scenario_argument,
-    _session_arguments,
-    _state_dir,
-    _stop_on_signals,
+from umci.commands.common import (
+    client_session,
+    default_state_dir,
+    node_on_link,
+    scenario_argument,
+    scenario_from_args,
+    session_arguments,
+    setup_logging,
+    stop_on_signals,
     wait_for_coder_argument,
 )
 from umci.errors import UmciError
@@ -61,7 +61,7 @@ def register(subparsers: Any) -> None:
             "process per computer. A member that fails stops the pack (exit 1)."
         ),
     )
-    _scenario_argument(pack)
+    scenario_argument(pack)
     pack.add_argument(
         "--node", action="append", default=[], metavar="NAME", help="a node (repeatable)"
     )
@@ -87,7 +87,7 @@ def register(subparsers: Any) -> None:
         help="where the ROVs keep their order sequences (as umci node)",
     )
     wait_for_coder_argument(pack)
-    _session_arguments(pack)
+    session_arguments(pack)
     pack.set_defaults(func=run_pack)
 
 
@@ -101,14 +101,14 @@ class Member:
 
 def members(args: argparse.Namespace, scenario: config.Scenario) -> list[Member]:
     """The members asked for, each checked against the scenario before any starts."""
-    from umci.commands.vehicle import other_end
+    from umci.commands.vehicle_sim import other_end
 
     found: list[Member] = []
     for item in args.link:
         link, sep, node = item.partition("/")
         if not sep:
             raise UmciError(f"--link {item!r}: expected LINK/NODE, e.g. rf1/iv1")
-        _node_on_link(scenario, node, link)
+        node_on_link(scenario, node, link)
         body = partial(_modem, swarm=scenario.swarm, node=node, link=link,
                        modem=scenario.modem_of(link))  # fmt: skip
         found.append(Member(f"link {link}/{node}", body))
@@ -120,7 +120,9 @@ def members(args: argparse.Namespace, scenario: config.Scenario) -> list[Member]
                        swarm=scenario.swarm)  # fmt: skip
         found.append(Member(f"vehicle {name}", body))
     options = NodeOptions(
-        args.seed, state_dir=args.state_dir or _state_dir(), compile_coder=not args.wait_for_coder
+        args.seed,
+        state_dir=args.state_dir or default_state_dir(),
+        compile_coder=not args.wait_for_coder,
     )
     for name in args.node:
         spec = scenario.node(name)
@@ -147,7 +149,7 @@ def _modem(
 def _vehicle(
     session: Any, stop: threading.Event, *, connection: str, rov: config.Node, swarm: str
 ) -> None:
-    from umci.commands.vehicle import VehicleOptions, serve_vehicle
+    from umci.commands.vehicle_sim import VehicleOptions, serve_vehicle
 
     serve_vehicle(connection, rov, swarm, session, stop, VehicleOptions())
 
@@ -161,11 +163,11 @@ def _node(
 
 def run_pack(args: argparse.Namespace) -> int:
     """Run the members until a signal, or one of them, stops the pack."""
-    _logging(threads=True)
-    scenario = _scenario(args)
+    setup_logging(threads=True)
+    scenario = scenario_from_args(args)
     pack = members(args, scenario)
-    stop = _stop_on_signals()
-    session = _client(args)
+    stop = stop_on_signals()
+    session = client_session(args)
     failed: list[str] = []
 
     def run(member: Member) -> None:

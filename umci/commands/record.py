@@ -8,13 +8,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from umci.commands.runtime import (
-    _client,
-    _logging,
-    _scenario,
-    _scenario_argument,
-    _session_arguments,
-    _stop_on_signals,
+from umci.commands.common import (
+    client_session,
+    scenario_argument,
+    scenario_from_args,
+    session_arguments,
+    setup_logging,
+    stop_on_signals,
 )
 from umci.errors import UmciError
 from umci.runtime.node_host import announce
@@ -46,7 +46,7 @@ def register(subparsers: Any) -> None:
         metavar="FILE.mcap",
         help="where to write (default: umci-<swarm>-<date>-<time>.mcap here)",
     )
-    _scenario_argument(record)
+    scenario_argument(record)
     record.add_argument("--swarm", help="the swarm to record (default: the scenario's)")
     record.add_argument(
         "--keys", metavar="EXPR", help="a Zenoh key expression instead of umci/<swarm>/**"
@@ -63,7 +63,7 @@ def register(subparsers: Any) -> None:
         metavar="S",
         help="start a new file every S seconds",
     )
-    _session_arguments(record)
+    session_arguments(record)
     record.set_defaults(func=run_record)
 
 
@@ -73,13 +73,15 @@ def run_record(args: argparse.Namespace) -> int:
     from umci.record.mcap_file import RecordWriter
     from umci.record.recorder import Recorder
 
-    _logging()
+    setup_logging()
     for option, value in (("--split-size", args.split_size),
                           ("--split-duration", args.split_duration)):  # fmt: skip
         if value is not None and not value > 0:
             raise UmciError(f"{option} {value:g}: expected a positive number")
     try:
-        swarm = keys.check_name(args.swarm, "swarm") if args.swarm else _scenario(args).swarm
+        swarm = (
+            keys.check_name(args.swarm, "swarm") if args.swarm else scenario_from_args(args).swarm
+        )
     except ValueError as exc:
         raise UmciError(str(exc)) from None
     expr = args.keys or keys.everything(swarm)
@@ -94,8 +96,8 @@ def run_record(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except OSError as exc:
         raise UmciError(f"cannot write {path}: {exc.strerror or exc}") from None
-    stop = _stop_on_signals()
-    session = _client(args)
+    stop = stop_on_signals()
+    session = client_session(args)
     started = time.monotonic()
     try:
         recorder = Recorder(session, expr, writer)

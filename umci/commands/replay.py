@@ -6,11 +6,11 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from umci.commands.runtime import (
-    _client,
-    _logging,
-    _session_arguments,
-    _stop_on_signals,
+from umci.commands.common import (
+    client_session,
+    session_arguments,
+    setup_logging,
+    stop_on_signals,
 )
 from umci.errors import UmciError
 from umci.runtime.node_host import announce
@@ -42,7 +42,7 @@ def register(subparsers: Any) -> None:
     replay.add_argument("--loop", action="store_true", help="start again at the end")
     replay.add_argument("--force", action="store_true",
                         help="publish even where the swarm's nodes are alive")  # fmt: skip
-    _session_arguments(replay)
+    session_arguments(replay)
     replay.set_defaults(func=run_replay)
 
 
@@ -52,7 +52,7 @@ def run_replay(args: argparse.Namespace) -> int:
     from umci.record.mcap_file import read
     from umci.record.replay import Replayer, Window, live_nodes, rename, timeline
 
-    _logging()
+    setup_logging()
     if args.rate < 0:
         raise UmciError(f"--rate {args.rate:g}: expected 0 or more")
     if args.end is not None and args.end <= args.start:
@@ -70,8 +70,8 @@ def run_replay(args: argparse.Namespace) -> int:
             keys.check_name(args.swarm, "swarm")
         except ValueError as exc:
             raise UmciError(str(exc)) from None
-    stop = _stop_on_signals()
-    session = _client(args)
+    stop = stop_on_signals()
+    session = client_session(args)
     try:
         if target is not None and not args.force:
             alive = live_nodes(session, target)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -97,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         raise UmciError(f"--record {args.record}: the file exists (a record is never overwritten)")
     trace_file: TextIO | None = args.trace.open("w") if args.trace else None
     try:
-        trace = (lambda e: trace_file.write(json.dumps(e) + "\n")) if trace_file else None
+        trace = _trace_writer(trace_file) if trace_file else None
         report = simulate(
             scenario,
             SimOptions(
@@ -117,6 +118,15 @@ def run(args: argparse.Namespace) -> int:
     if args.record is not None:
         print(f"umci sim: the run's record is {args.record}", file=sys.stderr)
     return 0
+
+
+def _trace_writer(file: TextIO) -> Callable[[dict[str, Any]], None]:
+    """``--trace``: each event of the run as a JSON line in ``file``."""
+
+    def write(event: dict[str, Any]) -> None:
+        file.write(json.dumps(event) + "\n")
+
+    return write
 
 
 def summary(report: dict[str, Any]) -> str:

@@ -12,13 +12,13 @@ from typing import Any
 import pydantic
 
 from umci import config
-from umci.commands.runtime import (
-    _client,
-    _logging,
-    _scenario,
-    _scenario_argument,
-    _session_arguments,
-    _stop_on_signals,
+from umci.commands.common import (
+    client_session,
+    scenario_argument,
+    scenario_from_args,
+    session_arguments,
+    setup_logging,
+    stop_on_signals,
 )
 from umci.errors import UmciError
 from umci.runtime.node_host import announce
@@ -71,7 +71,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--name", help="the scenario ROV this vehicle is: its start pose and Zenoh pose key"
     )
-    _scenario_argument(parser)
+    scenario_argument(parser)
     parser.add_argument(
         "--param",
         action="append",
@@ -92,7 +92,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="no position estimate (no DVL or GPS): no LOCAL_POSITION_NED, and GUIDED "
         "and POSHOLD are refused",
     )
-    _session_arguments(parser)
+    session_arguments(parser)
     parser.set_defaults(func=run_vehicle_sim)
 
 
@@ -100,7 +100,7 @@ def run_vehicle_sim(args: argparse.Namespace) -> int:
     """Run the simulated vehicle until stopped."""
     from umci.vehicle.params import DEFAULT_RATES, Params
 
-    _logging()
+    setup_logging()
     assignments = _assignments(args.param, "--param")
     Params(assignments)  # an unknown or out-of-range parameter is said before anything opens
     rates = _assignments(args.rate, "--rate")
@@ -110,13 +110,13 @@ def run_vehicle_sim(args: argparse.Namespace) -> int:
                         f"(streams: {', '.join(DEFAULT_RATES)})")  # fmt: skip
     node, swarm = None, ""
     if args.name is not None:
-        scenario = _scenario(args)
+        scenario = scenario_from_args(args)
         node, swarm = scenario.node(args.name), scenario.swarm
         if node.vehicle is None:
             raise UmciError(f"node {args.name!r} has no vehicle (it is the {node.role.value})")
     connection = _connection(args.mavlink, node)
-    stop = _stop_on_signals()
-    session = None if node is None else _client(args)
+    stop = stop_on_signals()
+    session = None if node is None else client_session(args)
     try:
         options = VehicleOptions(assignments, rates, position_estimate=not args.no_position)
         serve_vehicle(connection, node, swarm, session, stop, options)

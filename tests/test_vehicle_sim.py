@@ -25,7 +25,8 @@ from umci import config, keys
 from umci.models.vehicle import Effort, Hold, Vehicle, VehicleParams
 from umci.runtime import messages
 from umci.stack.recovery import Position
-from umci.vehicle.ardusub import ARDUSUB_VERSION, ArduSub, Mode
+from umci.vehicle.ardusub import ARDUSUB_VERSION, ArduSub
+from umci.vehicle.ardusub_conventions import Mode
 from umci.vehicle.params import BY_NAME, DEFAULT_RATES, SPECS, Params
 
 PARAMS = VehicleParams()

@@ -15,7 +15,6 @@ MANUAL in four axes, joystick buttons are not mapped) ``docs/vehicle.md`` says s
 
 from __future__ import annotations
 
-import enum
 import logging
 import math
 from collections.abc import Callable
@@ -25,6 +24,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from umci.models.vehicle import Effort, Hold, Vehicle
 from umci.stack.recovery import Position
+from umci.vehicle.ardusub_conventions import (
+    IGNORE_POSITION,
+    IGNORE_YAW,
+    SET_MODE_ACK,
+    ManualControl,
+    Mode,
+)
 from umci.vehicle.params import (
     ARMING_CHECK_ALL,
     ARMING_CHECK_BARO,
@@ -43,27 +49,10 @@ Message = Any
 FORCE_ARM_MAGIC = 21196
 #: What ArduPilot says when its barometer (ArduSub's depth sensor) fails the pre-arm check.
 BARO_PREARM = "PreArm: Barometer not healthy"
-#: MANUAL_CONTROL: x, y, r span -1000..1000; z spans 0..1000 with 500 neutral.
-STICK_RANGE = 1000
-Z_NEUTRAL = 500
-#: SET_POSITION_TARGET_LOCAL_NED type_mask bits: x, y, z ignored; yaw ignored.
-IGNORE_POSITION = 0b111
-IGNORE_YAW = 1 << 10
 #: COMMAND_ACK results.
 ACCEPTED: int = mavlink.MAV_RESULT_ACCEPTED
 DENIED: int = mavlink.MAV_RESULT_DENIED
 UNSUPPORTED: int = mavlink.MAV_RESULT_UNSUPPORTED
-
-
-class Mode(enum.IntEnum):
-    """ArduSub's custom modes (``custom_mode`` of HEARTBEAT and SET_MODE) that the vehicle has."""
-
-    STABILIZE = 0
-    ACRO = 1
-    ALT_HOLD = 2
-    GUIDED = 4
-    POSHOLD = 16
-    MANUAL = 19
 
 
 #: What each mode holds in the four-axis model.
@@ -216,7 +205,7 @@ class ArduSub:
     def _on_set_mode(self, message: Message, now: float) -> list[Message]:
         result = self._change_mode(message.base_mode, message.custom_mode)
         # ArduPilot acknowledges SET_MODE (not a command) with the message's id.
-        return [_ack(message, mavlink.MAVLINK_MSG_ID_SET_MODE, result)]
+        return [_ack(message, SET_MODE_ACK, result)]
 
     def _change_mode(self, base_mode: int, custom_mode: int) -> int:
         if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -297,12 +286,9 @@ class ArduSub:
             self.pilot_failsafe = False
             log.info("pilot input back")
         if self.armed and self.mode in PILOT_MODES:
-            self.vehicle.effort = Effort(
-                surge=message.x / STICK_RANGE,
-                sway=message.y / STICK_RANGE,
-                heave=self._heave(-(message.z - Z_NEUTRAL) / Z_NEUTRAL),  # above 500 climbs
-                yaw=message.r / STICK_RANGE,
-            )
+            axes = ManualControl(message.x, message.y, message.z, message.r)
+            surge, sway, climb, yaw = axes.fractions()
+            self.vehicle.effort = Effort(surge, sway, self._heave(-climb), yaw)
         return []
 
     def _heave(self, stick: float) -> float:

@@ -18,6 +18,7 @@ from tests.helpers import ROOT, run_umci
 from umci import config
 from umci.config import Medium, Role, Scenario
 from umci.errors import ConfigError
+from umci.stack.recovery import Position
 
 #: A small valid scenario: operator -acoustic-> rov1 (relay) -RF-> rov2.
 BASE = """\
@@ -711,3 +712,44 @@ def test_help_explains_the_subcommands() -> None:
     assert "check" in result.stdout
     assert "show" in result.stdout
     assert "FILE:LINE" in run_umci("config", "check", "--help").stdout
+
+
+def test_the_topology_is_the_scenario_s_tree_as_the_stack_reads_it() -> None:
+    """The stack's plain view of a scenario: every node's address, role and start
+    position, every link's members, master and modem physics, and the same tree."""
+    scenario = config.load_packaged("twinbot")
+    topology = scenario.topology()
+    assert topology is scenario.topology()  # built once
+    assert topology.swarm == "twinbot"
+    assert [node.name for node in topology.nodes] == [node.name for node in scenario.nodes]
+    for node in scenario.nodes:
+        seen = topology.node(node.name)
+        assert seen.address == node.address
+        assert seen.is_operator is (node.role is Role.OPERATOR)
+        assert seen.position == Position(node.pose.north_m, node.pose.east_m, node.pose.down_m)
+        assert topology.parent(node.name) == scenario.parent(node.name)
+        assert topology.path_to(node.name) == scenario.path_to(node.name)
+    for link in scenario.links:
+        seen_link = topology.link(link.name)
+        assert seen_link.nodes == link.nodes
+        assert seen_link.slaves == tuple(n for n in link.nodes if n != link.master)
+        modem = scenario.modem_of(link.name)
+        assert seen_link.model.bit_rate_bps == modem.bit_rate_bps
+        assert seen_link.model.effective_max_range_m == modem.effective_max_range_m
+        assert seen_link.model.jitter_bound_ms == modem.jitter_bound_ms
+    assert topology.operator.name == scenario.operator.name
+    assert [rov.name for rov in topology.rovs] == [rov.name for rov in scenario.rovs]
+    with pytest.raises(ConfigError, match="has no node 'nobody'"):
+        topology.node("nobody")
+
+
+def test_a_scenario_copied_with_other_modems_builds_its_own_topology() -> None:
+    """The topology is cached outside the fields: equality ignores it, and a copy whose
+    fields change does not keep the original's."""
+    scenario = config.load_packaged("twinbot")
+    clear = scenario.topology().link("vlc1").model.effective_max_range_m
+    vlc = scenario.modems["vlc"].model_copy(update={"turbidity_ntu": 2.25})
+    murky = scenario.model_copy(update={"modems": {**scenario.modems, "vlc": vlc}})
+    assert murky.topology().link("vlc1").model.effective_max_range_m == pytest.approx(clear / 10)
+    assert scenario.topology().link("vlc1").model.effective_max_range_m == clear
+    assert scenario == config.load_packaged("twinbot")

@@ -21,6 +21,7 @@ import pytest
 
 from tests.helpers import ROOT
 from umci import config
+from umci.config.yaml_io import show_value
 
 HARDENING = ROOT.parent / "shared" / "hardening"
 MERBOTS = (ROOT / "deploy" / "merbots.yaml").read_text()
@@ -232,10 +233,10 @@ def test_the_error_report_spells_only_the_start_of_a_huge_value() -> None:
     looped.append(looped)
     shared = ["x"] * 1000
     huge = [shared] * 1000
-    assert config._show(looped) == '["x", ' * 9 + '["x...'
-    assert config._show(10**5000) == "an integer of more than 60 digits"
-    assert config._show(huge).startswith('[["x", "x", "x"')
-    assert len(config._show(huge)) == 60
+    assert show_value(looped) == '["x", ' * 9 + '["x...'
+    assert show_value(10**5000) == "an integer of more than 60 digits"
+    assert show_value(huge).startswith('[["x", "x", "x"')
+    assert len(show_value(huge)) == 60
     # Ordinary values are spelt exactly as JSON (and so YAML) spells them.
-    assert config._show({"a": [1, 2.5, None, True]}) == '{"a": [1, 2.5, null, true]}'
-    assert config._show("é" * 100) == '"' + "é" * 56 + "..."
+    assert show_value({"a": [1, 2.5, None, True]}) == '{"a": [1, 2.5, null, true]}'
+    assert show_value("é" * 100) == '"' + "é" * 56 + "..."

@@ -208,7 +208,7 @@ def test_umci_sim_runs_the_paper_experiment() -> None:
     assert down["lost"]["ber"] > 0
     assert up["lost"]["ber"] > 0
     # Every operator frame carried a 10-byte order: the frame of an image-settings PDU.
-    model = config.load_scenario(PAPER).modem_of("rf0")
+    model = config.load_scenario(PAPER).modem_of("rf0").link_model()
     pdu = encode_operator_pdu(OperatorPdu(ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)))
     frame = len(OneLink(PROFILES["paper"], model).frame(pdu, 0, 1)) + model.terminator_bytes
     assert down["throughput_bps"] * report["sim_seconds"] / 8 == pytest.approx(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import partial
 
 import pytest
@@ -15,8 +16,9 @@ from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
 from umci.stack.node import NodeStack
 from umci.stack.plan import Plan
 from umci.stack.profile import DEFAULT
+from umci.stack.topology import airtime_s
 
-S100 = MODEM_CATALOGUE["s100"]
+S100 = MODEM_CATALOGUE["s100"].link_model()
 
 
 def test_flows_are_bounded_dropping_the_oldest_and_served_in_turn() -> None:
@@ -43,8 +45,16 @@ def test_exchange_bound_adds_both_airtimes_worst_latencies_and_propagation() -> 
     assert slot == pytest.approx(air + latency + 2 * 5 * 3.336e-9 + 0.002)
     # A driver that feeds each packet at the air rate before the modem sends it (the
     # original S100 driver) costs one more airtime.
-    paced = S100.model_copy(update={"feed_bps": 1900})
+    paced = replace(S100, feed_bps=1900)
     assert exchange_s(paced, 13, 101, 5.0) == pytest.approx(slot + air)
+
+
+def test_airtime_counts_one_terminator_per_transmission() -> None:
+    """The S100 sends CR LF after each packet: a frame pays for it, two packets twice,
+    bytes that already hold it (what a driver wrote) not again."""
+    assert airtime_s(S100, 13) == (13 + 2) * 8 / 1900
+    assert airtime_s(S100, 13 + 101, packets=2) == (13 + 101 + 4) * 8 / 1900
+    assert airtime_s(S100, 15, packets=0) == 15 * 8 / 1900
 
 
 def test_master_polls_in_turn_waits_for_the_reply_and_gives_up_at_the_deadline() -> None:
@@ -74,7 +84,7 @@ def _operator_stack() -> tuple[Scheduler, NodeStack, list[float]]:
     """The TWINBOT operator's stack, polling the relay over the acoustic link."""
     clock = Scheduler()
     sent: list[float] = []
-    stack = NodeStack(Plan(config.load_default(), DEFAULT), "operator", clock,
+    stack = NodeStack(Plan(config.load_default().topology(), DEFAULT), "operator", clock,
                       lambda link, raw: sent.append(clock.now))  # fmt: skip
     stack.start()
     return clock, stack, sent
@@ -103,7 +113,7 @@ def test_a_restarted_slave_is_awaited_a_typical_exchange_not_the_worst(
         stack.medium_restarted()
     clock.run(worst)
     # A typical exchange where the relay is, not at the acoustic link's 3.5 km range.
-    distance = Plan(scenario, DEFAULT).hops("relay")[-1].distance_m
+    distance = Plan(scenario.topology(), DEFAULT).hops("relay")[-1].distance_m
     typical = exchange_s(master.model, 0, master.reply_bytes_max, distance, worst=False)
     assert sent[1] == pytest.approx(max(restart_s, typical))
     assert sent[1] < worst - 3.0
@@ -114,7 +124,7 @@ def test_a_poll_carries_a_frame_for_every_node_below_and_a_reply_all_that_waits(
     """The relay of TWINBOT has five ROVs below it on the acoustic link: one poll takes
     the operator's PDU to each, one reply brings up what all five have queued."""
     scenario = config.load_default()
-    plan = Plan(scenario, DEFAULT)
+    plan = Plan(scenario.topology(), DEFAULT)
     clock = Scheduler()
     packets: list[tuple[str, str, bytes]] = []
     stacks: dict[str, NodeStack] = {}
@@ -133,7 +143,7 @@ def test_a_poll_carries_a_frame_for_every_node_below_and_a_reply_all_that_waits(
     stacks["relay"].receive("ac0", first_poll)
     node, link, reply = packets[-1]
     assert (node, link) == ("relay", "ac0")
-    assert len(reply) <= plan.master(scenario.link("ac0")).reply_bytes_max
+    assert len(reply) <= plan.master(plan.topology.link("ac0")).reply_bytes_max
     assert sorted(f.src for f in split_packet(reply)[0]) == rovs
     stacks["operator"].receive("ac0", reply)
     node, link, poll = packets[-1]
@@ -175,7 +185,7 @@ def _iv1_and_iv2(answer: bool) -> tuple[Scheduler, NodeStack, list[tuple[float, 
     """TWINBOT's iv1 (slave on rf1, master of the optical vlc1) and iv2 below it, the
     optical link a 1 ms hop each way; iv2 answers every PDU (if ``answer``)."""
     scenario = config.load_default()
-    plan = Plan(scenario, DEFAULT)
+    plan = Plan(scenario.topology(), DEFAULT)
     clock = Scheduler()
     up: list[tuple[float, bytes]] = []
     stacks: dict[str, NodeStack] = {}
@@ -201,9 +211,9 @@ def test_a_relay_cuts_through_a_fast_link_below_it(answer: bool) -> None:
     it answers once iv2's answer is in, so both go up in one reply; with iv2 silent,
     when the hold its master allows for it is over, with its own answer alone."""
     clock, iv1, up = _iv1_and_iv2(answer)
-    plan = Plan(config.load_default(), DEFAULT)
+    plan = Plan(config.load_default().topology(), DEFAULT)
     hold = plan.cut_through_s("iv1")
-    assert 0 < hold < 0.1 * plan.master(config.load_default().link("rf1")).slot_s(0)
+    assert 0 < hold < 0.1 * plan.master(plan.topology.link("rf1")).slot_s(0)
     poll = encode_frame(Frame(b"pdu", 1, 2)) + encode_frame(Frame(b"pdu", 1, 3))
     iv1.receive("rf1", poll)
     clock.run(1.0)

@@ -10,7 +10,9 @@ from umci.stack.routing import Hop, Route, RoutingTable
 
 TWINBOT = config.load_packaged("twinbot")
 ADDRESS = {node.name: node.address for node in TWINBOT.nodes}
-TABLES = {node.name: RoutingTable.from_scenario(TWINBOT, node.name) for node in TWINBOT.nodes}
+TABLES = {
+    node.name: RoutingTable.from_topology(TWINBOT.topology(), node.name) for node in TWINBOT.nodes
+}
 BY_ADDRESS = {ADDRESS[name]: table for name, table in TABLES.items()}
 
 
@@ -64,7 +66,7 @@ def test_the_operators_broadcast_reaches_every_rov_once() -> None:
 
 
 def test_unknown_destinations_and_bounces_are_dropped_and_counted() -> None:
-    relay = RoutingTable.from_scenario(TWINBOT, "relay")
+    relay = RoutingTable.from_topology(TWINBOT.topology(), "relay")
     assert relay.route(9, "ac0") == Route(deliver=False, dropped="unknown")
     # A frame for the operator that came down the acoustic link would bounce.
     assert relay.route(0, "ac0") == Route(deliver=False, dropped="bounce")
@@ -72,5 +74,5 @@ def test_unknown_destinations_and_bounces_are_dropped_and_counted() -> None:
     assert relay.route(BROADCAST_ADDRESS, "rf1") == Route(deliver=False, dropped="bounce")
     assert relay.route(ADDRESS["scout"], "ac0").forward == (Hop("rf1", ADDRESS["inspector"]),)
     assert relay.counts == {"unknown": 1, "bounce": 2, "forwarded": 1}
-    operator = RoutingTable.from_scenario(TWINBOT, "operator")
+    operator = RoutingTable.from_topology(TWINBOT.topology(), "operator")
     assert operator.route(BROADCAST_ADDRESS, "ac0").dropped == "bounce"

@@ -32,6 +32,7 @@ import zenoh
 
 from umci import keys
 from umci.runtime.untrusted import DEVICE_HEADER_BYTES, Refusals
+from umci.stack.topology import LinkModel, airtime_s
 
 log = logging.getLogger(__name__)
 
@@ -169,6 +170,8 @@ class S100Emulator(PtyModem):
 
 #: What an emulated S2CR puts on the water before the payload: its address, the
 #: destination's, and the kind of packet (the modem's own physical header, in effect).
+AIR_HEADER_BYTES = 3
+#: The kinds of packet.
 IM_NOACK, IM_ACK, BURST, IM_DELIVERED = range(4)
 #: The longest command before its payload (``AT*SENDIM,<len>,<dst>,noack,``), with room.
 COMMAND_HEAD_BYTES = 64
@@ -198,11 +201,12 @@ class S2crEmulator(PtyModem):
         max_bytes: int,
         *,
         address: int,
-        bit_rate_bps: float,
+        model: LinkModel,
     ):
+        """``model``: the modem's, whose bit rate keeps it busy while it sends."""
         super().__init__(session, swarm, node, link, pty, max_bytes)
         self.address = address
-        self.bit_rate_bps = bit_rate_bps
+        self.model = model
         self._busy_until = 0.0
         # The modems whose acknowledgement is awaited, and until when.
         self._waiting_ack: dict[int, float] = {}
@@ -222,7 +226,8 @@ class S2crEmulator(PtyModem):
                 self.write(f"DELIVEREDIM,{src}\r\n".encode())
             return
         if kind == BURST:
-            head = f"RECV,{len(payload)},{src},{dst},{self.bit_rate_bps:.0f},-60,100,0,0.0,"
+            rate = f"{self.model.bit_rate_bps:.0f}"
+            head = f"RECV,{len(payload)},{src},{dst},{rate},-60,100,0,0.0,"
         else:
             flag = "ack" if kind == IM_ACK else "noack"
             head = f"RECVIM,{len(payload)},{src},{dst},{flag},0,-60,100,0.0,"
@@ -247,7 +252,8 @@ class S2crEmulator(PtyModem):
             kind = BURST
             if text.startswith("AT*SENDIM,"):
                 kind = IM_ACK if fields[3] == "ack" and dst != 255 else IM_NOACK
-            self._busy_until = time.monotonic() + (len(payload) + 3) * 8 / self.bit_rate_bps
+            airtime = airtime_s(self.model, AIR_HEADER_BYTES + len(payload))
+            self._busy_until = time.monotonic() + airtime
             self.write(b"OK\r\n")
             self._send(kind, dst, payload)
             if kind == IM_ACK:

@@ -26,11 +26,11 @@ from typing import Any
 import serial
 import zenoh
 
-from umci.config import MAX_MTU_BYTES
 from umci.links.notifications import NotificationFilter
 from umci.links.serial_plugin import SerialPlugin
 from umci.stack.deframer import Deframer
-from umci.stack.frame import Frame, Framing, encode_frame, frame_format
+from umci.stack.frame import MAX_PAYLOAD, Frame, Framing, encode_frame, frame_format
+from umci.stack.topology import LinkModel, airtime_s
 
 log = logging.getLogger(__name__)
 
@@ -55,17 +55,17 @@ class S100Link(SerialPlugin):
         link: str,
         port: str,
         *,
+        model: LinkModel,
         baud: int = 9600,
-        air_bps: float = 1900.0,
-        fifo_bytes: int = 500,
         rtscts: bool = False,
     ):
+        """``model``: the modem's air rate and TX FIFO, which the plugin paces writes by."""
         # One transmission is what the TX FIFO takes with its terminator (and always
         # one largest frame): the node's stack sizes every exchange to fit it.
-        largest_frame = frame_format(Framing.UMCI).size(MAX_MTU_BYTES)
-        max_bytes = max(fifo_bytes - len(TERMINATOR), largest_frame)
+        largest_frame = frame_format(Framing.UMCI).size(MAX_PAYLOAD)
+        max_bytes = max(model.tx_fifo_bytes - len(TERMINATOR), largest_frame)
         super().__init__(session, swarm, node, link, port, baud, max_bytes)
-        self.air_bps, self.fifo_bytes, self.rtscts = air_bps, fifo_bytes, rtscts
+        self.model, self.rtscts = model, rtscts
         #: When the modem will have sent everything written so far (monotonic seconds).
         self._airing_until = 0.0
         self.last_notification = ""
@@ -128,12 +128,14 @@ class S100Link(SerialPlugin):
         while (packet := self._next_packet()) is not None:
             data = packet + TERMINATOR
             now = time.monotonic()
-            queued = max(0.0, self._airing_until - now) * self.air_bps / 8
-            room = len(data) if self.rtscts else max(0, int(self.fifo_bytes - queued))
+            queued = max(0.0, self._airing_until - now) * self.model.bit_rate_bps / 8
+            room = len(data) if self.rtscts else max(0, int(self.model.tx_fifo_bytes - queued))
             port.write(data[:room])
             for k in range(room, len(data), CHUNK_BYTES):
                 chunk = data[k : k + CHUNK_BYTES]
-                time.sleep(len(chunk) * 8 / self.air_bps)  # the modem sent as much meanwhile
+                # The modem sent as much meanwhile (bytes as written: no terminator to add).
+                time.sleep(airtime_s(self.model, len(chunk), packets=0))
                 port.write(chunk)
-            self._airing_until = max(now, self._airing_until) + len(data) * 8 / self.air_bps
+            airtime = airtime_s(self.model, len(data), packets=0)
+            self._airing_until = max(now, self._airing_until) + airtime
             self._count("tx_frames")

@@ -63,7 +63,7 @@ class S2crLink(SerialPlugin):
         max_bytes = max_transmission_bytes(scenario.modem_of(link))
         super().__init__(session, scenario.swarm, node, link, port, baud, max_bytes)
         self.address = modem_address(scenario.node(node).address)
-        self.routing = RoutingTable.from_scenario(scenario, node)
+        self.routing = RoutingTable.from_topology(scenario.topology(), node)
         self.last_error = ""
 
     def details(self) -> dict[str, Any]:

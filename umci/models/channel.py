@@ -45,13 +45,14 @@ import enum
 import math
 import random
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from umci.config import GilbertElliott, ModemModel, Scenario
 from umci.errors import ConfigError
 from umci.stack.clock import Clock
 from umci.stack.cycle import is_one_link
 from umci.stack.recovery import Position
+from umci.stack.topology import airtime_s
 
 #: Gap between two frames of one modem's FIFO, as in the original simulator.
 FIFO_GAP_S = 100e-6
@@ -212,6 +213,8 @@ class Channel:
         self.position = position
         self.deliver = deliver
         self.terminator_bytes = terminator_bytes
+        #: The modem's air as the stack times it, with this channel's terminator.
+        self._air = replace(model.link_model(), terminator_bytes=terminator_bytes)
         self.trace = trace
         self.stats = {
             f"{a}->{b}": DirectionStats() for a in self.nodes for b in self.nodes if a != b
@@ -231,7 +234,7 @@ class Channel:
 
     def airtime(self, size: int) -> float:
         """Seconds a frame of ``size`` bytes (plus the modem's terminator) occupies the medium."""
-        return (size + self.terminator_bytes) * 8 / self.model.bit_rate_bps
+        return airtime_s(self._air, size)
 
     def send(self, sender: str, *frames: bytes) -> bool:
         """Hand frames to ``sender``'s modem, one transmission; False when its TX FIFO
@@ -459,4 +462,4 @@ def link_rng(seed: int, link: str, scenario: Scenario) -> random.Random:
     what real time adds rather than two samples' noise. Each link of a multi-hop
     scenario has its own; the one link of a one-link scenario takes the seed itself,
     the stream Table 4's figures on record were drawn from."""
-    return random.Random(seed if is_one_link(scenario) else f"{seed}:{link}")
+    return random.Random(seed if is_one_link(scenario.topology()) else f"{seed}:{link}")

@@ -27,8 +27,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from umci.config import ModemModel
 from umci.stack.frame import frame_format
+from umci.stack.topology import LinkModel, airtime_s
 
 #: Slack added to every wait, for the node's own processing.
 SLOT_MARGIN_S = 0.002
@@ -36,13 +36,8 @@ SLOT_MARGIN_S = 0.002
 IDLE_POLL_S = 0.25
 
 
-def airtime_s(model: ModemModel, frame_bytes: int) -> float:
-    """Seconds a frame of ``frame_bytes`` (plus the modem's terminator) is on the air."""
-    return (frame_bytes + model.terminator_bytes) * 8 / model.bit_rate_bps
-
-
 def exchange_s(
-    model: ModemModel,
+    model: LinkModel,
     poll_bytes: int,
     reply_bytes: int,
     distance_m: float,
@@ -79,7 +74,7 @@ class Master:
     """The polling order and the wait of one link's master."""
 
     link: str
-    model: ModemModel
+    model: LinkModel
     #: The slaves' addresses, in polling order.
     slaves: Sequence[int]
     #: Bytes a slave's reply may carry (its frames back to back).

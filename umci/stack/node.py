@@ -29,13 +29,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 
-from umci.config import Scenario
 from umci.stack.clock import Cancellable, Clock
 from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
 from umci.stack.gll import FlowQueues
 from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
 from umci.stack.plan import Plan
 from umci.stack.routing import Hop
+from umci.stack.topology import Topology
 
 Transmit = Callable[[str, bytes], None]
 """``transmit(link, packet)``: hand a packet to this node's modem on ``link``."""
@@ -68,30 +68,30 @@ class NodeStack:
         *,
         repair: bool = False,
     ):
-        scenario: Scenario = plan.scenario
+        topology: Topology = plan.topology
         self.name = name
-        self.address = scenario.node(name).address
+        self.address = topology.node(name).address
         self.clock = clock
         self.transmit = transmit
         self.repair = repair
         self.routing = plan.routing[name]
-        parent = scenario.parent(name)
+        parent = topology.parent(name)
         self.up: str | None = None if parent is None else parent[1]
-        self.parent_address = None if parent is None else scenario.node(parent[0]).address
+        self.parent_address = None if parent is None else topology.node(parent[0]).address
         self.up_queue = FlowQueues(first_frames_alone=self.address)
         #: What one reply to the parent may carry (that link master's reply budget).
         self.up_budget = (
-            0 if parent is None else plan.master(scenario.link(parent[1])).reply_bytes_max
+            0 if parent is None else plan.master(topology.link(parent[1])).reply_bytes_max
         )
         self.links = {
             link.name: MasteredLink(link.name, plan.master(link), plan.subtree(link))
-            for link in scenario.links
+            for link in topology.links
             if link.master == name
         }
-        #: Each slave's distance where the scenario places it (for a typical exchange).
+        #: Each slave's distance where the topology places it (for a typical exchange).
         self._distance = {
-            scenario.node(slave).address: plan.hops(slave)[-1].distance_m
-            for link in scenario.links
+            topology.node(slave).address: plan.hops(slave)[-1].distance_m
+            for link in topology.links
             if link.master == name
             for slave in link.nodes
             if slave != name

@@ -1,6 +1,6 @@
-"""What a scenario's link models imply for its multi-hop TDMA: trunks, slots, bounds.
+"""What a swarm's link models imply for its multi-hop TDMA: trunks, slots, bounds.
 
-Every node derives the same figures from the same scenario, in the simulator and in
+Every node derives the same figures from the same topology, in the simulator and in
 the real-time runtime alike: the trunk each ROV's images are cut into, the TDMA
 master of each link (its slaves, what lies below each, its worst-case exchange),
 the status interval the MAC guarantees a ROV (:meth:`Plan.status_bound_s`) and the
@@ -12,12 +12,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from umci.config import Link, ModemModel, Scenario
 from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
 from umci.stack.profile import Profile
-from umci.stack.recovery import Position, RecoveryParams
+from umci.stack.recovery import RecoveryParams
 from umci.stack.routing import RoutingTable
 from umci.stack.rov_pdu import HEADER_SIZE as ROV_HEADER
+from umci.stack.topology import LinkModel, Topology, TopologyLink
 
 #: The trunk of a multi-hop run, where the path's smallest MTU allows it: about the
 #: S100's one-link trunk, so an RF hop's slot stays near half a second.
@@ -47,42 +47,43 @@ class Hop:
 
 
 class Plan:
-    """The multi-hop figures of one scenario under one profile."""
+    """The multi-hop figures of one topology under one profile."""
 
     def __init__(
         self,
-        scenario: Scenario,
+        topology: Topology,
         profile: Profile,
-        models: dict[str, ModemModel] | None = None,
+        models: dict[str, LinkModel] | None = None,
         *,
         io_latency_s: float = 0.0,
     ):
         """``io_latency_s``: what a frame spends between a node and its modem's air, each
-        way (0 in virtual time; the real-time runtime's Zenoh path and plugins)."""
-        self.scenario = scenario
+        way (0 in virtual time; the real-time runtime's Zenoh path and plugins).
+        ``models``: each link's model, where it is not the topology's own."""
+        self.topology = topology
         self.profile = profile
         self.io_latency_s = io_latency_s
-        self.models = models or {link.name: scenario.modem_of(link.name) for link in scenario.links}
+        self.models = models or {link.name: link.model for link in topology.links}
         self.routing = {
-            n.name: RoutingTable.from_scenario(scenario, n.name) for n in scenario.nodes
+            n.name: RoutingTable.from_topology(topology, n.name) for n in topology.nodes
         }
-        self.trunk = {r.name: self._trunk(r.name) for r in scenario.rovs}
+        self.trunk = {r.name: self._trunk(r.name) for r in topology.rovs}
 
     def _trunk(self, name: str) -> int:
         """MULTIHOP_TRUNK, or less where a link on the ROV's path has a smaller MTU."""
         mtus = [self.models[hop.link].mtu_bytes for hop in self.hops(name)]
         return max(1, min(MULTIHOP_TRUNK, *(m - ROV_HEADER for m in mtus)))
 
-    def subtree(self, link: Link) -> dict[int, frozenset[int]]:
+    def subtree(self, link: TopologyLink) -> dict[int, frozenset[int]]:
         """For each slave of ``link``, the addresses reached through it (itself included)."""
         out = {}
         for slave in link.nodes:
             if slave != link.master:
-                address = self.scenario.node(slave).address
+                address = self.topology.node(slave).address
                 out[address] = frozenset({address, *self.routing[slave].downstream})
         return out
 
-    def master(self, link: Link) -> Master:
+    def master(self, link: TopologyLink) -> Master:
         """The TDMA master of ``link``: its slaves in turn, each exchange with room for a
         frame of every node below the slave (see :mod:`umci.stack.mac`), within what the
         modem's TX FIFO takes in one transmission, and time for a slave that cuts
@@ -90,7 +91,7 @@ class Plan:
         hold = max((self.cut_through_s(n) for n in link.nodes if n != link.master), default=0.0)
         return replace(self._base_master(link), hold_s=hold)
 
-    def _base_master(self, link: Link) -> Master:
+    def _base_master(self, link: TopologyLink) -> Master:
         slaves = [n for n in link.nodes if n != link.master]
         model = self.models[link.name]
         room = model.tx_fifo_bytes - model.terminator_bytes
@@ -103,7 +104,7 @@ class Plan:
         return Master(
             link.name,
             model,
-            slaves=[self.scenario.node(s).address for s in slaves],
+            slaves=[self.topology.node(s).address for s in slaves],
             reply_bytes_max=max(frame, min(reply, room)),
             distance_m=model.effective_max_range_m,
             io_latency_s=self.io_latency_s,
@@ -113,14 +114,14 @@ class Plan:
     def fast_links(self, name: str) -> list[str]:
         """The links ``name`` masters whose worst exchange is at most CUT_THROUGH_SHARE of
         its own upstream one (an optical link below an RF one)."""
-        parent = self.scenario.parent(name)
+        parent = self.topology.parent(name)
         if parent is None:
             return []
-        up = self._base_master(self.scenario.link(parent[1]))
+        up = self._base_master(self.topology.link(parent[1]))
         up_slot = up.slot_s(up.poll_bytes_max)
         return [
             link.name
-            for link in self.scenario.links
+            for link in self.topology.links
             if link.master == name and self._slot(link) <= CUT_THROUGH_SHARE * up_slot
         ]
 
@@ -129,28 +130,27 @@ class Plan:
         that poll brought go down its fast links and their answers come back, so that
         one reply takes them up: two worst exchanges of its slowest fast link (one may
         be under way when the frames arrive), or 0 with none."""
-        slots = [self._slot(self.scenario.link(link)) for link in self.fast_links(name)]
+        slots = [self._slot(self.topology.link(link)) for link in self.fast_links(name)]
         return 2 * max(slots, default=0.0)
 
-    def _slot(self, link: Link) -> float:
+    def _slot(self, link: TopologyLink) -> float:
         master = self.master(link)
         return master.slot_s(master.poll_bytes_max)
 
     def hops(self, name: str) -> list[Hop]:
         """The path from the operator to ``name``, where the scenario places the nodes."""
         hops = []
-        for child in self.scenario.path_to(name)[1:]:
-            parent = self.scenario.parent(child)
+        for child in self.topology.path_to(name)[1:]:
+            parent = self.topology.parent(child)
             assert parent is not None  # only the operator has none
-            distance = _position(self.scenario, parent[0]).distance_to(
-                _position(self.scenario, child)
-            )
-            hops.append(Hop(parent[1], self.scenario.node(child).address, distance))
+            here = self.topology.node(child)
+            distance = self.topology.node(parent[0]).position.distance_to(here.position)
+            hops.append(Hop(parent[1], here.address, distance))
         return hops
 
     def _largest_trunk(self, addresses: frozenset[int]) -> int:
         """The largest trunk of the ROVs at ``addresses``."""
-        return max(self.trunk[n.name] for n in self.scenario.rovs if n.address in addresses)
+        return max(self.trunk[n.name] for n in self.topology.rovs if n.address in addresses)
 
     def status_bound_s(self, name: str) -> float:
         """The longest the MAC lets a status interval of ``name`` be, with no loss.
@@ -164,8 +164,8 @@ class Plan:
         operator_frame = self.profile.operator_frame_max()
         total = 0.0
         for hop in self.hops(name):
-            master = self.master(self.scenario.link(hop.link))
-            below = self.subtree(self.scenario.link(hop.link))[hop.slave]
+            master = self.master(self.topology.link(hop.link))
+            below = self.subtree(self.topology.link(hop.link))[hop.slave]
             share = len(below)
             reply_frame = self.profile.rov_frame_max(self._largest_trunk(below))
             polls = _polls(share, master.poll_bytes_max, operator_frame) + _polls(
@@ -188,12 +188,12 @@ class Plan:
         """
         slowest = IDLE_POLL_S
         for hop in self.hops(name):
-            link = self.scenario.link(hop.link)
-            rounds = 1 if hop.slave == self.scenario.node(name).address else 2
+            link = self.topology.link(hop.link)
+            rounds = 1 if hop.slave == self.topology.node(name).address else 2
             slowest = max(slowest, rounds * self._typical_round_s(link, hop.distance_m))
         return slowest
 
-    def _typical_round_s(self, link: Link, distance_m: float) -> float:
+    def _typical_round_s(self, link: TopologyLink, distance_m: float) -> float:
         """One typical exchange with each slave of ``link`` in turn."""
         total = 0.0
         for below in self.subtree(link).values():
@@ -222,18 +222,13 @@ class Plan:
         exchange serves a whole subtree), then the usual interval.
         """
         typical = self.typical_interval_s(name)
-        masters = [self.master(self.scenario.link(hop.link)) for hop in self.hops(name)]
+        masters = [self.master(self.topology.link(hop.link)) for hop in self.hops(name)]
         one_loss = typical + max(m.slot_s(m.poll_bytes_max) for m in masters)
         return max(RecoveryParams().timeout_s, HEARTBEAT_FACTOR * typical, one_loss)
 
     def accept_timeout_s(self, name: str, one_link: float) -> float:
         """How long an order to ``name`` may wait to be accepted."""
         return max(one_link, ACCEPT_INTERVALS * self.typical_interval_s(name))
-
-
-def _position(scenario: Scenario, name: str) -> Position:
-    pose = scenario.node(name).pose
-    return Position(pose.north_m, pose.east_m, pose.down_m)
 
 
 def _polls(share: int, budget: int, frame_bytes: int) -> int:

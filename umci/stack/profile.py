@@ -31,12 +31,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from umci.config import ModemModel
 from umci.stack.frame import Framing, frame_format
 from umci.stack.operator_pdu import HEADER_SIZE as OPERATOR_HEADER
 from umci.stack.orders import ORDER_CLASSES
 from umci.stack.rov_pdu import BARE_HEADER_SIZE, MAX_TRUNK
 from umci.stack.rov_pdu import HEADER_SIZE as ROV_HEADER
+from umci.stack.topology import LinkModel, airtime_s
 
 #: The most trunk PDUs one burst transmission carries.
 MAX_BURST_GROUP = 8
@@ -83,23 +83,23 @@ class Profile:
         """Bytes of a status-less ROV frame carrying a full trunk (in a burst)."""
         return frame_format(self.framing).size(BARE_HEADER_SIZE + trunk_len)
 
-    def burst_group(self, model: ModemModel, trunk_len: int) -> int:
+    def burst_group(self, model: LinkModel, trunk_len: int) -> int:
         """Trunk PDUs per burst transmission: what the modem's TX FIFO takes at once."""
         room = model.tx_fifo_bytes - model.terminator_bytes - self.rov_frame_max(trunk_len)
         return max(1, min(MAX_BURST_GROUP, 1 + room // self.bare_frame(trunk_len)))
 
-    def burst_bytes(self, model: ModemModel, trunk_len: int) -> int:
+    def burst_bytes(self, model: LinkModel, trunk_len: int) -> int:
         """Bytes of a full burst transmission, terminator included."""
         group = self.burst_group(model, trunk_len)
         bare = (group - 1) * self.bare_frame(trunk_len)
         return self.rov_frame_max(trunk_len) + bare + model.terminator_bytes
 
-    def burst_interval_s(self, model: ModemModel, trunk_len: int) -> float:
+    def burst_interval_s(self, model: LinkModel, trunk_len: int) -> float:
         """Time between two burst transmissions: one's airtime and the modem's latency."""
-        airtime = self.burst_bytes(model, trunk_len) * 8 / model.bit_rate_bps
+        airtime = airtime_s(model, self.burst_bytes(model, trunk_len), packets=0)
         return airtime + model.intrinsic_delay_ms / 1000
 
-    def burst_wait_s(self, model: ModemModel, trunk_len: int) -> tuple[float, float]:
+    def burst_wait_s(self, model: LinkModel, trunk_len: int) -> tuple[float, float]:
         """How long the operator waits, silent, for a burst's first and next transmissions.
 
         The first comes after the order's airtime, both modems' latency and one
@@ -110,12 +110,12 @@ class Profile:
             2 * self.guard_sigmas * model.jitter_ms * math.sqrt(2)
             + 2 * model.propagation_ms_per_m * model.max_range_m
         ) / 1000
-        order = (self.operator_frame_max() + model.terminator_bytes) * 8 / model.bit_rate_bps
+        order = airtime_s(model, self.operator_frame_max())
         interval = self.burst_interval_s(model, trunk_len)
         first = order + model.intrinsic_delay_ms / 1000 + interval + guard
         return first, interval + guard
 
-    def _fixed_part_s(self, model: ModemModel) -> float:
+    def _fixed_part_s(self, model: LinkModel) -> float:
         """The cycle's time that does not depend on the frames' sizes.
 
         The guard covers the jitter of the modem latencies between two polls. It is
@@ -128,7 +128,7 @@ class Profile:
         guard = self.guard_sigmas * model.jitter_ms * math.sqrt(2)
         return (latency + guard) / 1000
 
-    def trunk(self, model: ModemModel) -> int:
+    def trunk(self, model: LinkModel) -> int:
         """The trunk length on a link of ``model``."""
         if self.trunk_len is not None:
             return self.trunk_len
@@ -137,12 +137,12 @@ class Profile:
         budget -= self.operator_frame_max() + self.rov_frame_max(0)
         return max(1, min(MAX_TRUNK, budget))
 
-    def cycle_s(self, model: ModemModel) -> float:
+    def cycle_s(self, model: LinkModel) -> float:
         """Seconds between two operator PDUs on a link of ``model``."""
         if self.fixed_cycle_s is not None:
             return self.fixed_cycle_s
         frames = self.operator_frame_max() + self.rov_frame_max(self.trunk(model))
-        airtime = (frames + 2 * model.terminator_bytes) * 8 / model.bit_rate_bps
+        airtime = airtime_s(model, frames, packets=2)
         return airtime + self._fixed_part_s(model)
 
 

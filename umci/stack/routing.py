@@ -1,8 +1,8 @@
-"""Routing: which link and neighbour a frame goes to next, from the scenario's tree.
+"""Routing: which link and neighbour a frame goes to next, from the swarm's tree.
 
 Addresses are the ``umci`` frame's 4 bits: 0 the operator, 1..14 the ROVs, 15
 broadcast (:mod:`umci.stack.frame`). The topology is a tree rooted at the operator
-(:meth:`umci.config.Scenario.parent`), so every node's table is static: a frame for
+(:meth:`umci.stack.topology.Topology.parent`), so every node's table is static: a frame for
 a node below it goes down the link toward that node's branch, a frame for any other
 node of the swarm goes up to its parent. Two rules keep frames from wandering:
 
@@ -22,8 +22,8 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
-from umci.config import Scenario
 from umci.stack.frame import BROADCAST_ADDRESS
+from umci.stack.topology import Topology
 
 
 @dataclass(frozen=True)
@@ -62,28 +62,28 @@ class RoutingTable:
     counts: Counter[str] = field(default_factory=Counter)
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, name: str) -> RoutingTable:
-        """The table of node ``name``, derived from the scenario's links."""
-        node = scenario.node(name)
-        parent = scenario.parent(name)
+    def from_topology(cls, topology: Topology, name: str) -> RoutingTable:
+        """The table of node ``name``, derived from the topology's links."""
+        node = topology.node(name)
+        parent = topology.parent(name)
         upstream = None
         if parent is not None:
-            upstream = Hop(parent[1], scenario.node(parent[0]).address)
+            upstream = Hop(parent[1], topology.node(parent[0]).address)
         downstream: dict[int, Hop] = {}
-        for other in scenario.nodes:
-            path = scenario.path_to(other.name)
+        for other in topology.nodes:
+            path = topology.path_to(other.name)
             if name in path and other.name != name:
                 child = path[path.index(name) + 1]
-                link = scenario.parent(child)
+                link = topology.parent(child)
                 if link is not None:
-                    downstream[other.address] = Hop(link[1], scenario.node(child).address)
-        downlinks = tuple(link.name for link in scenario.links if link.master == name)
+                    downstream[other.address] = Hop(link[1], topology.node(child).address)
+        downlinks = tuple(link.name for link in topology.links if link.master == name)
         return cls(
             address=node.address,
             upstream=upstream,
             downstream=downstream,
             downlinks=downlinks,
-            known=frozenset(n.address for n in scenario.nodes),
+            known=frozenset(n.address for n in topology.nodes),
         )
 
     def next_hop(self, dst: int) -> Hop | None:

@@ -61,6 +61,7 @@ class Pair:
         self.now += CYCLE
         for pdu in self.rov.handle_timer(self.now):
             self.op.receive(pdu, self.now)
+        self.op.handle_timer(self.now)
         pdu = self.op.next_pdu(self.now)
         if pdu is not None and not down:
             replies = self.rov.receive(pdu, self.now)
@@ -452,6 +453,7 @@ def test_bulk_mode_repeats_only_lost_trunks_and_the_operator_keeps_silent() -> N
             offered += 1
         deliver(rov.handle_timer(now), now)
         if now % 0.64 < 0.02:  # one poll per cycle
+            op.handle_timer(now)
             pdu = op.next_pdu(now)
             if pdu is not None:
                 assert not rov.bursting, "the operator spoke during a burst"

@@ -20,13 +20,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from umci.config import ModemModel, Scenario
 from umci.stack.clock import Clock
 from umci.stack.frame import BROADCAST_ADDRESS, OPERATOR_ADDRESS, Frame, Framing, encode_frame
 from umci.stack.frame import split_packet as split
 from umci.stack.operator_session import OperatorEvent, OperatorParams, OperatorSession
 from umci.stack.profile import Profile
 from umci.stack.rov_session import RovParams
+from umci.stack.topology import LinkModel, Topology, airtime_s
 
 Events = Callable[[str, list[OperatorEvent]], None]
 """``events(rov, events)``: what the operator's session with ``rov`` reported."""
@@ -34,10 +34,10 @@ Transmit = Callable[[bytes], None]
 """``transmit(packet)``: one transmission on the link (one or more frames)."""
 
 
-def is_one_link(scenario: Scenario) -> bool:
+def is_one_link(topology: Topology) -> bool:
     """Whether every ROV is on the operator's one link (the MERBOTS experiment)."""
-    links = scenario.links_of(scenario.operator.name)
-    return len(links) == 1 and all(scenario.hops(r.name) == 1 for r in scenario.rovs)
+    links = topology.links_of(topology.operator.name)
+    return len(links) == 1 and all(topology.hops(r.name) == 1 for r in topology.rovs)
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class OneLink:
     """A profile on a modem: the frames, the cycle and both ends' session parameters."""
 
     profile: Profile
-    model: ModemModel
+    model: LinkModel
 
     @property
     def trunk_len(self) -> int:
@@ -57,7 +57,7 @@ class OneLink:
 
     def airtime(self, size: int) -> float:
         """Seconds ``size`` bytes (and the modem's terminator) take on the air."""
-        return (size + self.model.terminator_bytes) * 8 / self.model.bit_rate_bps
+        return airtime_s(self.model, size)
 
     def operator_params(self) -> OperatorParams:
         burst_reply_s, burst_gap_s = self.profile.burst_wait_s(self.model, self.trunk_len)
@@ -136,10 +136,12 @@ class OperatorCycle:
             self.clock.after(self.link.cycle_s, self._cycle)
 
     def _poll_next(self) -> None:
-        """The next ROV in turn gets its session's next PDU."""
+        """The next ROV in turn gets its session's next PDU (its timers handled first:
+        the cycle is the session's only chance to speak, so it needs no other wake-up)."""
         name = self._order[self._turn % len(self._order)]
         self._turn += 1
         session = self.sessions[name]
+        session.handle_timer(self.clock.now)
         pdu = session.next_pdu(self.clock.now)
         if pdu is not None:
             self.transmit(self.link.frame(pdu, OPERATOR_ADDRESS, self.addresses[name]))

@@ -4,8 +4,11 @@ The operator sends a ROV its next PDU as soon as the answer to the last one arri
 (the status echoes the PDU's poll parity, so a late answer to an older PDU does not
 count), or when that answer is overdue (:meth:`umci.stack.plan.Plan.overdue_s`). A
 ROV three hops away is so polled less often than one next to the operator, and
-none is starved. A session holding the channel silent (hold channel) is asked again
-shortly.
+none is starved. A session that is silent (the ROV holds the channel or sends an image
+burst) is asked again when its timer says the silence ends (its ``next_timer()``).
+Before every PDU the session handles what fell due (its ``handle_timer(now)``): an
+order's timeout is so noticed by the poll that follows it, at most an overdue time
+later, and while the session may speak it needs no other wake-up.
 
 Each ROV's next PDU is scheduled in a ``finally``, so that whatever building or
 sending one raises (reported to :meth:`umci.stack.clock.Clock.fault`) costs that
@@ -22,9 +25,6 @@ from umci.stack.frame import OPERATOR_ADDRESS, Frame
 from umci.stack.node import NodeStack
 from umci.stack.operator_session import OperatorEvent, OperatorSession
 from umci.stack.plan import Plan
-
-#: How long a silent session (the ROV holds the channel) waits before it is asked again.
-SILENT_RETRY_S = 0.5
 
 Events = Callable[[str, list[OperatorEvent]], None]
 """``events(rov, events)``: what the session with ``rov`` reported."""
@@ -50,7 +50,7 @@ class OperatorPoller:
         self.events = events
         self.sent = sent
         self.overdue_s = {name: plan.overdue_s(name) for name in sessions}
-        self.address = {name: plan.scenario.node(name).address for name in sessions}
+        self.address = {name: plan.topology.node(name).address for name in sessions}
         self._by_address = {address: name for name, address in self.address.items()}
         self._waiting: dict[str, Cancellable] = {}
         stack.deliver = self._arrived
@@ -86,21 +86,25 @@ class OperatorPoller:
             self._next(name)
 
     def _next(self, name: str) -> None:
-        """The next PDU for ``name``: now, then again when the answer is overdue (or
-        shortly, while the ROV holds the channel)."""
+        """The next PDU for ``name``: now, then again when the answer is overdue (or,
+        while the session is silent, when its silence ends)."""
         self._waiting.pop(name, None)
-        wait = self.overdue_s[name]
+        silent = False
         try:
-            if not self._send(name):
-                wait = SILENT_RETRY_S
+            silent = not self._send(name)
         except Exception as exc:
             self.clock.fault("operator poll", exc)
         finally:
-            self._waiting[name] = self.clock.after(wait, lambda: self._next(name))
+            if silent:
+                due = self.sessions[name].next_timer()
+            else:
+                due = self.clock.now + self.overdue_s[name]
+            self._waiting[name] = self.clock.at(due, lambda: self._next(name))
 
     def _send(self, name: str) -> bool:
         """Send ``name`` its session's next PDU; False when the session is silent."""
         session = self.sessions[name]
+        session.handle_timer(self.clock.now)
         pdu = session.next_pdu(self.clock.now)
         self.events(name, session.pop_events())
         if pdu is None:

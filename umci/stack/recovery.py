@@ -49,6 +49,20 @@ class LinkState(str, enum.Enum):
     LOST = "lost"
 
 
+class LinkEvent(str, enum.Enum):
+    """What changes the link state (the events of :data:`TRANSITIONS`)."""
+
+    TIMEOUT = "timeout"
+    OPERATOR_HEARD = "operator heard"
+
+
+TRANSITIONS: dict[tuple[LinkState, LinkEvent], LinkState] = {
+    (LinkState.UP, LinkEvent.TIMEOUT): LinkState.LOST,
+    (LinkState.LOST, LinkEvent.OPERATOR_HEARD): LinkState.UP,
+}
+"""(state, event) -> next state (the table is in :mod:`umci.stack.rov_session`)."""
+
+
 @dataclass(frozen=True)
 class RecoveryParams:
     """The original's values: 5 s without a PDU, a crumb every 2 s, 0.5 m per axis."""
@@ -83,7 +97,7 @@ class Recovery:
         """An operator PDU arrived; True when this ends a loss."""
         self.last_heard = now
         if self.state is LinkState.LOST:
-            self.state = LinkState.UP
+            self.state = TRANSITIONS[self.state, LinkEvent.OPERATOR_HEARD]
             self.recovered += 1
             if self.lost_since is not None:
                 self.time_lost_s += now - self.lost_since
@@ -104,7 +118,7 @@ class Recovery:
     def check(self, now: float) -> bool:
         """Declare the link lost if the operator has been silent too long; True on a new loss."""
         if self.state is LinkState.UP and now >= self.next_timer():
-            self.state = LinkState.LOST
+            self.state = TRANSITIONS[self.state, LinkEvent.TIMEOUT]
             self.losses += 1
             self.lost_since = now
             return True

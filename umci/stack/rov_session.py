@@ -1,20 +1,60 @@
 """The ROV's side of UMCI-RCP: one reply per operator PDU, orders, images, link loss.
 
-Sans-IO: :meth:`RovSession.receive` takes an operator PDU's bytes and the time and
-returns the reply to send (exactly one PDU per valid PDU: the poll/response of the
-point-to-point TDMA; several, to go in one transmission, when it starts an
-:class:`~umci.stack.orders.ImageBurst`); what the vehicle, the camera and the logs
-must do comes out of
+Sans-IO, in aioquic's shape: :meth:`RovSession.receive` takes an operator PDU's bytes
+and the time and returns the reply to send (exactly one PDU per valid PDU: the
+poll/response of the point-to-point TDMA; several, to go in one transmission, when
+it starts an :class:`~umci.stack.orders.ImageBurst`); :meth:`RovSession.handle_timer`
+runs when :meth:`RovSession.next_timer` is due and returns what the ROV sends on its
+own. What the vehicle, the camera and the logs must do comes out of
 :meth:`RovSession.pop_events`. The vehicle layer feeds the pose in with
 :meth:`RovSession.update_vehicle` and says when a GoTo is reached with
 :meth:`RovSession.order_finished`; the camera pipeline hands encoded images to
 :meth:`RovSession.offer_image` whenever :class:`ImageWanted` asked for one.
 
-Orders follow the original's 1-bit handshake: an order is executed only when its OID
-equals the ROV's EOID, which then flips (the operator's acknowledgement); a repeat
-of an order already taken has OID != EOID and is ignored. CLO with OID == EOID
-cancels the running order and sets LOC (the original never set it, so its operator
-could not tell a cancel from a completion).
+The session is small machines, each with an explicit mode:
+
+- order execution (:mod:`umci.stack.order_execution`): the original's 1-bit
+  handshake (an order runs when its OID equals the EOID, which then flips; CLO
+  cancels and sets LOC), and whether a long order runs;
+- image transmission (:mod:`umci.stack.image_transmission`): the image in flight
+  and the one queued behind it, the trunk each reply carries, the cancel (CI until
+  the operator's IC) when the settings change;
+- the ROV's own transmissions (:mod:`umci.stack.rov_channel`): the hold-channel
+  stream and the image burst (bulk mode), during which the operator is silent;
+- link-loss recovery (:mod:`umci.stack.recovery`): breadcrumbs, and the way back
+  when no operator PDU arrives for the heartbeat timeout.
+
+Their transitions, (machine, state, event) -> next state, which the code reads from
+each module's ``TRANSITIONS``::
+
+    | machine   | state      | event          | next state |
+    |-----------|------------|----------------|------------|
+    | execution | idle       | long order     | running    |
+    | execution | idle       | short order    | idle       |
+    | execution | idle       | clo            | idle       |
+    | execution | idle       | finished       | idle       |
+    | execution | running    | long order     | running    |
+    | execution | running    | short order    | running    |
+    | execution | running    | clo            | idle       |
+    | execution | running    | finished       | idle       |
+    | sending   | sending    | cancel         | cancelling |
+    | sending   | cancelling | cancel         | cancelling |
+    | sending   | cancelling | ic             | sending    |
+    | channel   | replying   | hold order     | holding    |
+    | channel   | holding    | hold over      | replying   |
+    | channel   | replying   | burst order    | bursting   |
+    | channel   | bursting   | last sent      | replying   |
+    | channel   | bursting   | operator heard | replying   |
+    | link      | up         | timeout        | lost       |
+    | link      | lost       | operator heard | up         |
+
+A long order is a GoTo, a hold channel or a burst with trunks to send; it runs
+(the status says not ready) until it is ``finished``: the vehicle reached the GoTo,
+the hold's time is up, the burst's last transmission went or an operator PDU
+stopped it. Any new order, and a CLO, first stops the running one
+(:class:`CancelRunning`). New image settings cancel the images in flight
+(``cancel``). While the ROV holds the channel or bursts, the heartbeat timeout is
+suspended: the operator is silent on purpose.
 """
 
 from __future__ import annotations
@@ -23,8 +63,16 @@ from dataclasses import dataclass, field, replace
 
 from umci.errors import DecodeError
 from umci.stack.crc import CRC_SIZE
-from umci.stack.image import MAX_TRUNKS, make_image_object, split_trunks
-from umci.stack.operator_pdu import OperatorPdu, decode_operator_pdu
+from umci.stack.image import MAX_TRUNKS
+from umci.stack.image_transmission import ImageTransmission, ImageWanted, trunk_pdu
+from umci.stack.operator_pdu import decode_operator_pdu
+from umci.stack.order_execution import (
+    CancelRunning,
+    Execute,
+    OrderExecution,
+    OrderInput,
+    Teleop,
+)
 from umci.stack.orders import (
     DisableKeepOrientation,
     GoTo,
@@ -34,39 +82,25 @@ from umci.stack.orders import (
     KeepOrientation,
     Move,
     NavMode,
-    NoOrder,
     Order,
-    Sticks,
 )
 from umci.stack.recovery import LinkState, Position, Recovery, RecoveryParams
+from umci.stack.rov_channel import Channel, RovChannel
 from umci.stack.rov_pdu import RovPdu, encode_rov_pdu
 from umci.stack.status import RovStatus
 
-# --- events ---------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Teleop:
-    """Sticks, arm/disarm and flight mode from the operator's latest Move."""
-
-    move: Move
-
-
-@dataclass(frozen=True)
-class Execute:
-    """Start a high-level order (GoTo, heading hold, hold channel, image settings)."""
-
-    order: Order
-
-
-@dataclass(frozen=True)
-class CancelRunning:
-    """Stop the running order (the operator cancelled it, or a new one replaces it)."""
-
-
-@dataclass(frozen=True)
-class ImageWanted:
-    """The transfer slot is free: hand the next encoded image to ``offer_image``."""
+__all__ = [
+    "Backtrack",
+    "CancelRunning",
+    "Execute",
+    "ImageWanted",
+    "LinkLost",
+    "LinkRestored",
+    "RovEvent",
+    "RovParams",
+    "RovSession",
+    "Teleop",
+]
 
 
 @dataclass(frozen=True)
@@ -89,9 +123,6 @@ class Backtrack:
 
     target: Position | None
 
-
-#: ``_last_sent`` after a reply that carried a trunk of the queued image.
-ANTICIPATED = -2
 
 RovEvent = Teleop | Execute | CancelRunning | ImageWanted | LinkLost | LinkRestored | Backtrack
 
@@ -130,35 +161,25 @@ class RovSession:
         self.recovery = Recovery(params.recovery, now)
         self.settings: ImageSettings | None = None
         self.replies = 0
-        self.duplicates = 0
         #: Operator PDUs that did not decode (dropped, unanswered).
         self.undecodable = 0
         self._events: list[RovEvent] = [ImageWanted()]
-        self._running: Order | None = None
-        # The image in flight, and the next one ready behind it, so that the reply to the
-        # PDU that closes an image already carries the next one's first trunk.
-        self._trunks: list[bytes] | None = None
-        self._queued: list[bytes] | None = None
-        self._cancel_pending = False
-        self._last_eisn: int | None = None
-        self._recovered_until = -1.0
-        self._hold_until: float | None = None
-        self._hold_next = 0.0
-        self._hold_trunk = 0
-        self._hold_isn = 0
-        # Pipelined poll bookkeeping: the trunk sent in the last reply (ANTICIPATED when
-        # it was one of the queued image's), the highest sent, and the same for the
-        # queued image's trunks sent ahead.
-        self._last_sent = -1
-        self._highest_sent = -1
-        self._queued_last = -1
-        self._queued_highest = -1
-        # The image an image burst sends, the trunks it has still to send, its ISN and
-        # when the next transmission is due.
-        self._burst_trunks: list[bytes] = []
-        self._burst: list[int] = []
-        self._burst_isn = 0
-        self._burst_next = 0.0
+        self.execution = OrderExecution(self._events.append)
+        self.images = ImageTransmission(
+            params.trunk_len, pipelined=params.pipelined, emit=self._events.append
+        )
+        self.channel = RovChannel(
+            hold_interval_s=params.hold_interval_s,
+            burst_group=params.burst_group,
+            burst_interval_s=params.burst_interval_s,
+        )
+        # Replies until then say ``recovered`` (a lost one cannot hide the recovery).
+        self._recovered_until: float | None = None
+
+    @property
+    def duplicates(self) -> int:
+        """Sequenced operator PDUs ignored as repeats."""
+        return self.execution.duplicates
 
     # --- inputs from the vehicle and the camera ------------------------------------
 
@@ -209,8 +230,7 @@ class RovSession:
 
     def order_finished(self) -> None:
         """The running order (a GoTo) is done: the status says ready again."""
-        self._running = None
-        self.status = replace(self.status, ready=True)
+        self._finished()
 
     def image_budget(self, requested: int) -> int:
         """Bytes to encode an image in, for a requested size: whole trunks, less the CRC.
@@ -225,66 +245,49 @@ class RovSession:
     @property
     def wants_image(self) -> bool:
         """A slot is free for :meth:`offer_image` (the one in flight or the one behind it)."""
-        return not self._cancel_pending and (self._trunks is None or self._queued is None)
+        return self.images.wants_image
 
     def offer_image(self, image: bytes) -> bool:
         """Load an encoded image for transfer; False when both slots are full or cancelling."""
-        if not self.wants_image:
-            return False
-        trunks = split_trunks(make_image_object(image), self.params.trunk_len)
-        if self._trunks is None:
-            self._trunks = trunks
-        else:
-            self._queued = trunks
-        return True
+        return self.images.offer(image)
 
     def cancel_image(self) -> None:
         """Drop the images in flight and queued (made with old settings) and tell the operator
         (CI) until it acknowledges (IC)."""
-        if self._trunks is not None:
-            self._cancel_pending = True
-        self._trunks = self._queued = None
-
-    def _next_image(self) -> None:
-        """The image in flight is finished with: the queued one takes its place."""
-        self._trunks, self._queued = self._queued, None
-        self._last_sent, self._highest_sent = self._queued_last, self._queued_highest
-        self._queued_last = self._queued_highest = -1
-        self._events.append(ImageWanted())
+        self.images.cancel()
 
     # --- the link ---------------------------------------------------------------------
 
     @property
     def holding(self) -> bool:
         """Streaming image trunks on its own (hold channel) while the operator is silent."""
-        return self._hold_until is not None
+        return self.channel.mode is Channel.HOLDING
 
     @property
     def bursting(self) -> bool:
         """An image burst has transmissions left to send."""
-        return bool(self._burst)
+        return self.channel.mode is Channel.BURSTING
 
     def next_timer(self) -> float:
         """When :meth:`handle_timer` wants to run: the next hold-channel PDU or burst
         transmission, or the heartbeat check."""
-        if self._hold_until is not None:
-            return min(self._hold_next, self._hold_until)
-        if self._burst:
-            return self._burst_next
-        return self.recovery.next_timer()
+        due = self.channel.next_timer()
+        return self.recovery.next_timer() if due is None else due
 
     def handle_timer(self, now: float) -> list[bytes]:
         """Send the hold-channel stream or the burst when due, and watch the heartbeat.
 
         Returns the PDUs to send, together in one transmission.
         """
-        if self._burst:
-            return self._burst_transmission(now) if now >= self._burst_next else []
-        if self._hold_until is not None:
-            if now >= self._hold_until:
-                self._end_hold()
-            elif now >= self._hold_next:
-                self._hold_next += self.params.hold_interval_s
+        channel = self.channel
+        if channel.mode is Channel.BURSTING:
+            return self._burst_transmission(now) if now >= channel.burst_next else []
+        if channel.mode is Channel.HOLDING:
+            if now >= channel.hold_until:
+                channel.end_hold()
+                self._finished()
+                self.images.next_image()  # the operator starts afresh: drop the half-streamed image
+            elif now >= channel.hold_next:
                 pdu = self._hold_pdu()
                 return [] if pdu is None else [encode_rov_pdu(pdu)]
             return []
@@ -303,85 +306,58 @@ class RovSession:
         except DecodeError:
             self.undecodable += 1
             return []
-        if self._burst:
+        if self.bursting:
             # The operator speaks again, so it no longer listens to the burst: stop it.
-            self._end_burst()
+            self.channel.stop_burst()
+            self._burst_over()
         if self.recovery.heard_operator(now):
             self._events.append(LinkRestored(now))
             # Flag the replies of the next heartbeat period, so a lost reply cannot hide it.
             self._recovered_until = now + self.params.recovery.timeout_s
         self.status = replace(self.status, poll_echo=pdu.pp)
-        self._images_from(pdu)
-        self._orders_from(pdu, now)
+        self.images.heard(pdu)
+        self.status, order = self.execution.receive(pdu, self.status)
+        if order is not None:
+            self._start(order, pdu.eisn, now)
         self.replies += 1
-        if self._burst:
+        if self.bursting:
             return self._burst_transmission(now)
-        reply = self._reply(pdu)
-        if self.params.report_recovery and now <= self._recovered_until:
+        first = self.params.status_first and self.replies == 1
+        reply = self.images.reply(pdu, self.status, trunk=not first)
+        recovered = self._recovered_until is not None and now <= self._recovered_until
+        if self.params.report_recovery and recovered:
             reply = replace(reply, recovered=True)
         return [encode_rov_pdu(reply)]
 
     def pop_events(self) -> list[RovEvent]:
         """What happened since the last call, oldest first."""
-        events, self._events = self._events, []
+        events = list(self._events)
+        self._events.clear()  # the machines append to this very list
         return events
 
-    # --- internals --------------------------------------------------------------------
+    # --- orders -----------------------------------------------------------------------
 
-    def _images_from(self, pdu: OperatorPdu) -> None:
-        if self._cancel_pending and pdu.ic:
-            # The acknowledgement of a cancel also toggles EISN: that toggle is part
-            # of the handshake, not news of a delivered image (the original dropped an
-            # image loaded in between here).
-            self._cancel_pending = False
-            self._last_eisn = pdu.eisn
-            self._events.append(ImageWanted())
-            return
-        if self._last_eisn is not None and pdu.eisn != self._last_eisn and not self._cancel_pending:
-            # The operator finished (or gave up on) the image: on to the next one.
-            self._next_image()
-        self._last_eisn = pdu.eisn
-
-    def _orders_from(self, pdu: OperatorPdu, now: float) -> None:
-        order = pdu.order
-        if isinstance(order, Move):
-            self._events.append(Teleop(order))
-            return
-        if isinstance(order, Sticks):
-            move = Move(order.x, order.y, order.z, order.r, mode=self.status.mode)
-            self._events.append(Teleop(move))
-            return
-        if pdu.oid != self.status.eoid:
-            if not isinstance(order, NoOrder) or pdu.clo:
-                self.duplicates += 1
-            return
-        if pdu.clo:
-            if self._running is not None:
-                self._events.append(CancelRunning())
-            self._running = None
-            self.status = replace(self.status, ready=True, loc=True)
-            return
-        if isinstance(order, NoOrder):
-            return
-        if self._running is not None:
-            self._events.append(CancelRunning())
-        self.status = replace(self.status, eoid=1 - self.status.eoid, loc=False)
+    def _start(self, order: Order, isn: int, now: float) -> None:
+        """Start a new order (the handshake took it)."""
         if isinstance(order, ImageBurst):
-            self._start_burst(order, pdu.eisn, now)
-        else:
-            self._execute(order, now)
-
-    def _execute(self, order: Order, now: float) -> None:
+            trunks = self.images.trunks
+            if trunks is not None and self.channel.start_burst(order, trunks, isn):
+                self._run()
+                # No Move will come while the channel carries images: sticks to neutral.
+                self._events.append(Teleop(Move(mode=self.status.mode)))
+            else:
+                # Nothing to send: the reply says ready, and the burst is over.
+                self.execution.take(OrderInput.SHORT_ORDER)
+            return
         self._events.append(Execute(order))
         if isinstance(order, GoTo | HoldChannel):
-            self._running = order
-            self.status = replace(self.status, ready=False)
+            self._run()
+        else:
+            self.execution.take(OrderInput.SHORT_ORDER)
         if isinstance(order, HoldChannel):
             # The reply to this PDU (with the flipped EOID) goes first; the stream follows.
-            self._hold_until = now + order.seconds
-            self._hold_next = now + self.params.hold_interval_s
-            self._hold_trunk = 0
-            self.recovery.suspend(self._hold_until)
+            self.channel.start_hold(now, order.seconds)
+            self.recovery.suspend(self.channel.hold_until)
         elif isinstance(order, KeepOrientation):
             self.status = replace(self.status, hold_heading=True)
         elif isinstance(order, DisableKeepOrientation):
@@ -391,101 +367,50 @@ class RovSession:
                 self.cancel_image()  # once per change, not once per frame
             self.settings = order
 
+    def _run(self) -> None:
+        """A long order starts: the status says not ready until it is finished."""
+        self.execution.take(OrderInput.LONG_ORDER)
+        self.status = replace(self.status, ready=False)
+
+    def _finished(self) -> None:
+        """The long order finished (or none ran): ready again."""
+        self.execution.take(OrderInput.FINISHED)
+        self.status = replace(self.status, ready=True)
+
+    # --- the ROV's own transmissions --------------------------------------------------
+
     def _hold_pdu(self) -> RovPdu | None:
         """The next trunk of the hold stream (own sequence bit, no retransmission)."""
-        trunks = self._trunks
+        trunks = self.images.trunks
         if trunks is None:
+            self.channel.skip_hold_pdu()
             return None
-        pdu = self._trunk_pdu(trunks, self._hold_trunk, self._hold_isn)
-        self._hold_trunk += 1
-        if self._hold_trunk == len(trunks):
-            self._hold_trunk = 0
-            self._hold_isn ^= 1
-            self._next_image()
+        k, isn, last = self.channel.hold_trunk(len(trunks))
+        pdu = trunk_pdu(self.status, trunks, k, isn)
+        if last:
+            self.images.next_image()
         return pdu
-
-    def _end_hold(self) -> None:
-        self._hold_until = None
-        self._running = None
-        self._hold_trunk = 0
-        self.status = replace(self.status, ready=True)
-        self._next_image()  # the operator starts afresh: drop the half-streamed image
-
-    def _start_burst(self, order: ImageBurst, isn: int, now: float) -> None:
-        """Queue every trunk of the image in transfer that ``order`` says is missing."""
-        trunks = self._trunks
-        if trunks is None:
-            return  # nothing to send: the reply says ready, and the burst is over
-        self._burst_trunks = trunks
-        self._burst = [k for k in range(len(trunks)) if not order.have >> k & 1]
-        self._burst_isn = isn
-        if self._burst:
-            self._running = order
-            self.status = replace(self.status, ready=False)
-            # No Move will come while the channel carries images: sticks to neutral.
-            self._events.append(Teleop(Move(mode=self.status.mode)))
 
     def _burst_transmission(self, now: float) -> list[bytes]:
         """The next transmission of the burst: its first PDU with the status, the rest bare.
 
         The last one says ready again, which tells the operator the burst is over.
         """
-        trunks = self._burst_trunks
-        group = self._burst[: max(self.params.burst_group, 1)]
-        del self._burst[: len(group)]
-        self._highest_sent = max(self._highest_sent, *group)
-        if not self._burst:
-            self._end_burst()
-        self._burst_next = now + self.params.burst_interval_s
+        channel = self.channel
+        trunks, isn = channel.burst_trunks, channel.burst_isn
+        group, last = channel.next_group(now)
+        self.images.sent_in_burst(group)
+        if last:
+            self._burst_over()
         # The operator is silent on purpose until this transmission is on the air and
         # the next begins: the heartbeat timeout counts from the burst's real end.
-        self.recovery.suspend(now + (2 if self._burst else 1) * self.params.burst_interval_s)
-        pdus = [self._trunk_pdu(trunks, k, self._burst_isn) for k in group]
+        self.recovery.suspend(now + (1 if last else 2) * self.params.burst_interval_s)
+        pdus = [trunk_pdu(self.status, trunks, k, isn) for k in group]
         return [
             encode_rov_pdu(p if i == 0 else replace(p, status=None)) for i, p in enumerate(pdus)
         ]
 
-    def _end_burst(self) -> None:
-        self._burst = []
-        self._running = None
-        self.status = replace(self.status, ready=True)
+    def _burst_over(self) -> None:
+        self._finished()
         # The next request names exactly what is missing: nothing is in flight.
-        self._last_sent = -1
-
-    def _reply(self, pdu: OperatorPdu) -> RovPdu:
-        trunks = self._trunks
-        if trunks is None or (self.params.status_first and self.replies == 1):
-            return RovPdu(self.status, ci=self._cancel_pending)
-        k = min(pdu.rit, len(trunks) - 1)
-        if self.params.pipelined and k == self._last_sent:
-            # The operator asks for what the last reply carried: it has not seen it yet.
-            if self._highest_sent + 1 < len(trunks):
-                k = self._highest_sent + 1
-            elif self._queued is not None:
-                return self._send_ahead(pdu, self._queued)
-        self._last_sent = k
-        self._highest_sent = max(self._highest_sent, k)
-        return self._trunk_pdu(trunks, k, pdu.eisn)
-
-    def _send_ahead(self, pdu: OperatorPdu, queued: list[bytes]) -> RovPdu:
-        """Every trunk of the image was sent: start the queued one, with the next ISN.
-
-        The operator takes it once it has closed the current image (EISN toggled);
-        if that image's last trunk was lost, the next request names it and it is sent
-        again (the last reply no longer counts as its).
-        """
-        q = min(self._queued_highest + 1, len(queued) - 1)
-        self._queued_last = q
-        self._queued_highest = max(self._queued_highest, q)
-        self._last_sent = ANTICIPATED
-        return self._trunk_pdu(queued, q, 1 - pdu.eisn)
-
-    def _trunk_pdu(self, trunks: list[bytes], k: int, isn: int) -> RovPdu:
-        return RovPdu(
-            self.status,
-            ft=k == 0,
-            lt=k == len(trunks) - 1,
-            isn=isn,
-            itsn=k,
-            trunk=trunks[k],
-        )
+        self.images.forget_last()

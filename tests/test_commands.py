@@ -82,8 +82,8 @@ def test_each_bound_is_the_field_tables_at_both_ends(
         run(command, {**base, name: end / per_unit if per_unit > 1 else end})
     for past in (lo - 1, hi + 1):  # one wire step beyond is refused, naming the field
         message = refused(command, {**base, name: past / per_unit if per_unit > 1 else past})
-        assert message.startswith(f"{name}: Input should be")
-        assert ("greater" if past < lo else "less") in message
+        assert message.startswith(f"{name}: ")
+        assert f"is out of range {lo / per_unit:g}..{hi / per_unit:g} ({layout.name}." in message
 
 
 def test_the_derived_bounds_are_the_known_ones() -> None:
@@ -119,12 +119,12 @@ def test_each_roi_corner_at_both_ends_of_its_field(index: int, corner: str) -> N
         roi = [*widest]
         roi[index] = past
         message = refused(Command.IMAGE_SETTINGS, {"size_bytes": 100, "roi": roi})
-        assert f"roi.{corner}: Input should be" in message
+        assert f"roi.{corner}: {past} is out of range {lo}..{hi}" in message
 
 
 def test_the_negative_roi_of_the_issue_is_refused_before_it_can_reach_the_cycle() -> None:
     message = refused(Command.IMAGE_SETTINGS, {"size_bytes": 400, "roi": [-5, -5, 10, 10]})
-    assert "roi.x0: Input should be greater than or equal to 0" in message
+    assert "roi.x0: -5 is out of range 0..1023" in message
     assert "roi.y0" in message
 
 
@@ -262,4 +262,4 @@ def test_runtime_doc_has_the_command_table_generated_from_the_validators() -> No
 
 
 def test_every_command_has_a_model() -> None:
-    assert set(commands.MODELS) == set(Command)
+    assert set(commands.COMMANDS) == set(Command)

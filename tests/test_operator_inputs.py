@@ -122,7 +122,7 @@ def test_the_negative_roi_is_refused_and_nothing_of_it_reaches_the_link(
     try:
         bad = msgpack.packb({"size_bytes": 398, "roi": [-5, -5, 10, 10]})
         error = one_error(operator.replies(cmd(keys.Command.IMAGE_SETTINGS), bad))
-        assert "roi.x0: Input should be greater than or equal to 0" in error
+        assert "roi.x0: -5 is out of range 0..1023" in error
         good = msgpack.packb({"size_bytes": 777, "roi": [0, 0, 10, 10]})
         ((kind, body),) = operator.replies(cmd(keys.Command.IMAGE_SETTINGS), good)
         assert kind == "ok"

@@ -180,8 +180,9 @@ def test_a_swarms_samples_and_commands_are_recorded(tmp_path: Path) -> None:
         assert wait_for(listening_said, timeout=30)
         listening = time.monotonic() + 0.5  # its subscription reaches the router
         assert wait_for_images(endpoint, "merbots", {1}, timeout=60)
-        bad = list(session.get(keys.rov_cmd("merbots", 1, keys.Command.GOTO),
-                               payload=messages.pack({"x_m": 999.0}), timeout=10))  # fmt: skip
+        out_of_range = messages.pack({"x_m": 999.0, "y_m": 0.0, "z_m": 1.0})
+        goto = keys.rov_cmd("merbots", 1, keys.Command.GOTO)
+        bad = list(session.get(goto, payload=out_of_range, timeout=10))
         assert len(bad) == 1
         time.sleep(1.0)  # the reply's record reaches the recorder
         session.close()
@@ -207,7 +208,7 @@ def test_a_swarms_samples_and_commands_are_recorded(tmp_path: Path) -> None:
     assert command["command"] == "goto"
     assert command["reply"]["ok"] is False
     assert "x_m" in command["reply"]["error"]
-    assert messages.unpack(command["payload"]) == {"x_m": 999.0}
+    assert messages.unpack(command["payload"]) == {"x_m": 999.0, "y_m": 0.0, "z_m": 1.0}
 
 
 def _record_paced(endpoint: str, out: Path) -> list[tuple[str, bytes]]:

@@ -23,7 +23,8 @@ from tests.conftest import free_port
 from tests.helpers import pids_with, wait_for, wait_for_images
 from umci import config, keys
 from umci.runtime import messages
-from umci.runtime.swarm import FIRST_BACKOFF_S, HEALTHY_S, Child, Swarm
+from umci.runtime.children import FIRST_BACKOFF_S, Child
+from umci.runtime.swarm import HEALTHY_S, Swarm
 from umci.runtime.zsession import open_session
 from umci.stack.frame import Frame, encode_frame
 from umci.stack.recovery import Position
@@ -242,7 +243,7 @@ def test_an_operator_and_a_rov_node_talk_over_the_simulated_link(procs: Processe
         cmd = keys.rov_cmd("merbots", 1, keys.Command.GOTO)
         bad = query(watch.session, cmd, {"x_m": 999.0, "y_m": 0.0, "z_m": 1.0})
         assert "x_m" in bad["error"]
-        assert "less than or equal" in bad["error"]
+        assert "out of range -327.68..327.67" in bad["error"]
         unknown = query(watch.session, keys.rov_cmd("merbots", 7, keys.Command.GOTO), {})
         assert "no ROV with address 7" in unknown["error"]
         for command, payload in ((keys.Command.MODE, {"mode": "depth_hold"}),

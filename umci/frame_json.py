@@ -16,34 +16,38 @@ meaning of their own (arm, mono, ready, ...) are booleans. Only the ``umci`` and
 ``dcmac`` framings have ``src``/``dst``. A frame with no payload (a bare poll) has
 ``"pdu": null``. A frame whose payload is not a valid PDU has ``"pdu": null`` and an
 ``"error"``.
+
+Every PDU object is derived from the field tables (:mod:`umci.stack.bits`): a field's
+attribute is its JSON name, its enum is shown by the member's lower-case name, a
+header bit (:attr:`~umci.stack.bits.Form.BIT`) as 0/1, a bitset as the list of its
+bits, and the pydantic models that read JSON back are built from the same tables
+(a JSON field may be left out when the dataclass has a default for it).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
-from typing import Annotated, Any, Literal
+from dataclasses import MISSING
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from umci.errors import DecodeError, EncodeError
+from umci.stack.bits import Field as TableField
+from umci.stack.bits import Form, Layout
 from umci.stack.dcmac import DcMacFrame, DcMacType, encode_dcmac, inspect_dcmac
 from umci.stack.frame import OPERATOR_ADDRESS, Frame, Framing, encode_frame, inspect_frame
-from umci.stack.operator_pdu import OperatorPdu, decode_operator_pdu, encode_operator_pdu
-from umci.stack.orders import (
-    DisableKeepOrientation,
-    GoTo,
-    HoldChannel,
-    ImageBurst,
-    ImageSettings,
-    KeepOrientation,
-    Move,
-    NavMode,
-    NoOrder,
-    Order,
-    Sticks,
+from umci.stack.operator_pdu import (
+    IMAGE_FLAGS,
+    ORDER_CONTROL,
+    OperatorPdu,
+    decode_operator_pdu,
+    encode_operator_pdu,
 )
-from umci.stack.rov_pdu import RovPdu, decode_rov_pdu, encode_rov_pdu
-from umci.stack.status import RovStatus
+from umci.stack.orders import ORDER_CLASSES, Order, OrderType
+from umci.stack.rov_pdu import INFO, TRUNK_INFO, RovPdu, decode_rov_pdu, encode_rov_pdu
+from umci.stack.status import STATUS, RovStatus
 
 
 class Direction(str, enum.Enum):
@@ -56,73 +60,53 @@ class Direction(str, enum.Enum):
 # --- bytes -> JSON ---------------------------------------------------------------
 
 
+def _json_value(f: TableField, value: Any) -> Any:
+    """An attribute's value as JSON shows it (see the module's docstring)."""
+    if f.item is not None:
+        return list(value)
+    if f.enum is not None:
+        return f.enum(value).name.lower()
+    if f.form is Form.BIT:
+        return int(value)
+    if f.form is Form.BITSET:
+        return [k for k in range(value.bit_length()) if value >> k & 1]
+    return value
+
+
+def layout_to_json(layout: Layout, obj: object) -> dict[str, Any]:
+    """The attributes ``layout`` carries of ``obj``, as JSON, in wire order."""
+    out: dict[str, Any] = {}
+    for f in layout.values:
+        if f.attribute not in out:
+            out[f.attribute] = _json_value(f, getattr(obj, f.attribute))
+    return out
+
+
 def order_to_json(order: Order) -> dict[str, Any]:
     """One order as JSON."""
-    out: dict[str, Any] = {"type": order.TYPE.label}
-    if isinstance(order, Move):
-        out.update(
-            x=order.x, y=order.y, z=order.z, r=order.r, arm=order.arm, disarm=order.disarm,
-            mode=NavMode(order.mode).label,
-        )  # fmt: skip
-    elif isinstance(order, KeepOrientation):
-        out["heading_deg"] = order.heading_deg
-    elif isinstance(order, HoldChannel):
-        out["seconds"] = order.seconds
-    elif isinstance(order, ImageSettings):
-        out.update(
-            roi=list(order.roi), shift=order.shift, mono=order.mono, size_bytes=order.size_bytes
-        )
-    elif isinstance(order, GoTo):
-        out.update(x_m=order.x_m, y_m=order.y_m, z_m=order.z_m, heading_deg=order.heading_deg)
-    elif isinstance(order, Sticks):
-        out.update(x=order.x, y=order.y, z=order.z, r=order.r)
-    elif isinstance(order, ImageBurst):
-        out["have"] = [k for k in range(order.have.bit_length()) if order.have >> k & 1]
-    return out
+    return {"type": order.TYPE.label, **layout_to_json(order.LAYOUT, order)}
 
 
 def operator_pdu_to_json(pdu: OperatorPdu) -> dict[str, Any]:
     """An operator PDU as JSON."""
     return {
-        "eisn": pdu.eisn,
-        "ic": int(pdu.ic),
-        "rit": pdu.rit,
-        "oid": pdu.oid,
-        "clo": int(pdu.clo),
-        "pp": int(pdu.pp),
+        **layout_to_json(IMAGE_FLAGS, pdu),
+        **layout_to_json(ORDER_CONTROL, pdu),
         "order": order_to_json(pdu.order),
     }
 
 
 def status_to_json(status: RovStatus) -> dict[str, Any]:
     """A ROV status as JSON."""
-    return {
-        "ready": status.ready,
-        "eoid": status.eoid,
-        "loc": status.loc,
-        "hold_heading": status.hold_heading,
-        "armed": status.armed,
-        "mode": NavMode(status.mode).label,
-        "x_m": status.x_m,
-        "y_m": status.y_m,
-        "z_m": status.z_m,
-        "heading_deg": status.heading_deg,
-        "roll_deg": status.roll_deg,
-        "pitch_deg": status.pitch_deg,
-        "poll_echo": int(status.poll_echo),
-    }
+    return layout_to_json(STATUS, status)
 
 
 def rov_pdu_to_json(pdu: RovPdu) -> dict[str, Any]:
     """A ROV PDU as JSON."""
     return {
-        "ft": int(pdu.ft),
-        "lt": int(pdu.lt),
-        "recovered": int(pdu.recovered),
+        **layout_to_json(INFO, pdu),
         "status": None if pdu.status is None else status_to_json(pdu.status),
-        "isn": pdu.isn,
-        "ci": int(pdu.ci),
-        "itsn": pdu.itsn,
+        **layout_to_json(TRUNK_INFO, pdu),
         "trunk_hex": pdu.trunk.hex(),
     }
 
@@ -233,122 +217,92 @@ def frame_to_json(data: bytes, framing: str = "auto", direction: str = "auto") -
 
 # --- JSON -> bytes ---------------------------------------------------------------
 
-ModeName = Literal["manual", "stabilize", "depth_hold", "pos_hold", "guided", "unknown"]
-
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class _NoOrderJ(_Strict):
-    type: Literal["none"]
+def _json_type(f: TableField) -> Any:
+    """The type pydantic checks a field's JSON value against."""
+    if f.enum is not None:
+        return Literal[tuple(m.name.lower() for m in f.enum)]
+    if f.form is Form.FLAG:
+        return bool
+    if f.form is Form.BITSET:
+        return list[Annotated[int, Field(ge=0, le=f.bits - 1)]]
+    return float if f.scale is not None else int
 
 
-class _MoveJ(_Strict):
-    type: Literal["move"]
-    x: int = 0
-    y: int = 0
-    z: int = 0
-    r: int = 0
-    arm: bool = False
-    disarm: bool = False
-    mode: ModeName = "manual"
+def _model(name: str, layouts: tuple[Layout, ...], cls: type, **more: Any) -> type[_Strict]:
+    """The pydantic model of the JSON of ``layouts`` (plus ``more`` fields), its
+    defaults those of the dataclass ``cls`` that holds the attributes."""
+    defaults = {d.name: _default(d) for d in dataclasses.fields(cls)}
+    fields: dict[str, Any] = {}
+    for layout in layouts:
+        for f in layout.values:
+            if f.attribute not in fields:
+                fields[f.attribute] = _model_field(layout, f, defaults)
+    return create_model(name, __base__=_Strict, **fields, **more)
 
 
-class _KeepOrientationJ(_Strict):
-    type: Literal["keep_orientation"]
-    heading_deg: int
+def _default(d: dataclasses.Field[Any]) -> Any:
+    """A dataclass field's default, or ``...`` when it has none (JSON must give it)."""
+    if d.default is not MISSING:
+        return d.default
+    if d.default_factory is not MISSING:
+        return d.default_factory()
+    return ...
 
 
-class _HoldChannelJ(_Strict):
-    type: Literal["hold_channel"]
-    seconds: int
+def _model_field(layout: Layout, f: TableField, defaults: dict[str, Any]) -> tuple[Any, Any]:
+    """A model field's type and default (``...``: required)."""
+    items = layout.items.get(f.attribute)
+    kind = tuple[tuple(int for _ in items)] if items else _json_type(f)  # type: ignore[misc]
+    default = defaults.get(f.attribute, ...)
+    return kind, ... if default is ... else _json_value(f, default)
 
 
-class _ImageSettingsJ(_Strict):
-    type: Literal["image_settings"]
-    roi: tuple[int, int, int, int] = (0, 0, 0, 0)
-    shift: int = 0
-    mono: bool = True
-    size_bytes: int
+def _attributes(layout: Layout, model: BaseModel) -> dict[str, Any]:
+    """The dataclass attributes ``layout`` carries, from a validated JSON ``model``."""
+    out: dict[str, Any] = {}
+    for f in layout.values:
+        if f.attribute in out:
+            continue
+        value = getattr(model, f.attribute)
+        if f.item is not None:
+            value = tuple(value)
+        elif f.enum is not None:
+            value = f.enum[value.upper()]
+        elif f.form is Form.BIT:
+            value = bool(value)
+        elif f.form is Form.BITSET:
+            value = sum(1 << k for k in set(value))
+        out[f.attribute] = value
+    return out
 
 
-class _DisableKeepOrientationJ(_Strict):
-    type: Literal["disable_keep_orientation"]
-
-
-class _GoToJ(_Strict):
-    type: Literal["goto"]
-    x_m: float
-    y_m: float
-    z_m: float
-    heading_deg: int
-
-
-class _SticksJ(_Strict):
-    type: Literal["sticks"]
-    x: int = 0
-    y: int = 0
-    z: int = 0
-    r: int = 0
-
-
-class _ImageBurstJ(_Strict):
-    type: Literal["image_burst"]
-    #: indices of the trunks the operator holds
-    have: list[Annotated[int, Field(ge=0, le=63)]] = []
-
-
-_OrderJ = Annotated[
-    _NoOrderJ
-    | _MoveJ
-    | _KeepOrientationJ
-    | _HoldChannelJ
-    | _ImageSettingsJ
-    | _DisableKeepOrientationJ
-    | _GoToJ
-    | _ImageBurstJ
-    | _SticksJ,
-    Field(discriminator="type"),
-]
-
-
-class _OperatorPduJ(_Strict):
-    eisn: int = 0
-    ic: int = 0
-    rit: int = 0
-    oid: int = 0
-    clo: int = 0
-    pp: int = 0
-    order: _OrderJ
-
-
-class _StatusJ(_Strict):
-    ready: bool = True
-    eoid: int = 0
-    loc: bool = False
-    hold_heading: bool = False
-    armed: bool = False
-    mode: ModeName = "manual"
-    x_m: float = 0.0
-    y_m: float = 0.0
-    z_m: float = 0.0
-    heading_deg: int = 0
-    roll_deg: int = 0
-    pitch_deg: int = 0
-    poll_echo: int = 0
-
-
-class _RovPduJ(_Strict):
-    ft: int = 0
-    lt: int = 0
-    recovered: int = 0
-    #: None for the status-less PDUs that follow the first one of a burst transmission
-    status: _StatusJ | None
-    isn: int = 0
-    ci: int = 0
-    itsn: int = 0
-    trunk_hex: str = ""
+_ORDER_MODELS = {
+    order_type.label: _model(
+        f"_{cls.__name__}J", (cls.LAYOUT,), cls, type=(Literal[order_type.label], ...)
+    )
+    for order_type, cls in ORDER_CLASSES.items()
+}
+_OrderJ: Any = Annotated[Union[tuple(_ORDER_MODELS.values())], Field(discriminator="type")]  # noqa: UP007
+_OPERATOR_PDU = _model(
+    "_OperatorPduJ",
+    (IMAGE_FLAGS, ORDER_CONTROL),
+    OperatorPdu,
+    order=(_OrderJ, ...),
+)
+_STATUS = _model("_StatusJ", (STATUS,), RovStatus)
+#: status is None for the status-less PDUs that follow the first one of a burst transmission
+_ROV_PDU = _model(
+    "_RovPduJ",
+    (INFO, TRUNK_INFO),
+    RovPdu,
+    status=(_STATUS | None, ...),
+    trunk_hex=(str, ""),
+)
 
 
 class _MacJ(_Strict):
@@ -368,26 +322,6 @@ class _FrameJ(_Strict):
     pdu: dict[str, Any] | None = None
     mac: _MacJ | None = None
     error: str | None = None
-
-
-def _order_from_json(o: _OrderJ) -> Order:
-    if isinstance(o, _MoveJ):
-        return Move(o.x, o.y, o.z, o.r, o.arm, o.disarm, NavMode[o.mode.upper()])
-    if isinstance(o, _KeepOrientationJ):
-        return KeepOrientation(o.heading_deg)
-    if isinstance(o, _HoldChannelJ):
-        return HoldChannel(o.seconds)
-    if isinstance(o, _ImageSettingsJ):
-        return ImageSettings(o.roi, o.shift, o.mono, o.size_bytes)
-    if isinstance(o, _DisableKeepOrientationJ):
-        return DisableKeepOrientation()
-    if isinstance(o, _GoToJ):
-        return GoTo(o.x_m, o.y_m, o.z_m, o.heading_deg)
-    if isinstance(o, _SticksJ):
-        return Sticks(o.x, o.y, o.z, o.r)
-    if isinstance(o, _ImageBurstJ):
-        return ImageBurst(sum(1 << k for k in set(o.have)))
-    return NoOrder()
 
 
 def _hex(text: str, field: str) -> bytes:
@@ -417,35 +351,24 @@ def _payload_from_json(pdu: dict[str, Any], direction: str | None) -> bytes:
     if direction is None:
         direction = "op2rov" if "order" in pdu else "rov2op"
     if direction == "op2rov":
-        op = _OperatorPduJ.model_validate(pdu)
+        op = _OPERATOR_PDU.model_validate(pdu)
+        order_j = op.order  # type: ignore[attr-defined]
+        cls = ORDER_CLASSES[OrderType[order_j.type.upper()]]
         return encode_operator_pdu(
             OperatorPdu(
-                order=_order_from_json(op.order),
-                oid=op.oid,
-                clo=bool(op.clo),
-                pp=bool(op.pp),
-                eisn=op.eisn,
-                ic=bool(op.ic),
-                rit=op.rit,
+                order=cls(**_attributes(cls.LAYOUT, order_j)),
+                **_attributes(IMAGE_FLAGS, op),
+                **_attributes(ORDER_CONTROL, op),
             )
         )
-    rov = _RovPduJ.model_validate(pdu)
-    s = rov.status
-    trunk = _hex(rov.trunk_hex, "pdu.trunk_hex")
-    status = None if s is None else RovStatus(
-        s.ready, s.eoid, s.loc, s.hold_heading, s.armed, NavMode[s.mode.upper()],
-        s.x_m, s.y_m, s.z_m, s.heading_deg, s.roll_deg, s.pitch_deg, bool(s.poll_echo),
-    )  # fmt: skip
+    rov = _ROV_PDU.model_validate(pdu)
+    s = rov.status  # type: ignore[attr-defined]
     return encode_rov_pdu(
         RovPdu(
-            status,
-            bool(rov.ft),
-            bool(rov.lt),
-            rov.isn,
-            bool(rov.ci),
-            rov.itsn,
-            trunk,
-            bool(rov.recovered),
+            status=None if s is None else RovStatus(**_attributes(STATUS, s)),
+            trunk=_hex(rov.trunk_hex, "pdu.trunk_hex"),  # type: ignore[attr-defined]
+            **_attributes(INFO, rov),
+            **_attributes(TRUNK_INFO, rov),
         )
     )
 

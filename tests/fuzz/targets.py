@@ -557,6 +557,8 @@ def _process_payloads() -> list[tuple[str | keys.Command, bytes]]:
     return [
         ("pose", pose),
         (c.VELOCITY, msgpack.packb({"x": 0.5, "y": -0.25, "z": 0.0, "r": 1.0})),
+        # Found by the fuzzer: a stick of 1.7e308 scaled to infinity (OverflowError).
+        (c.VELOCITY, msgpack.packb({"x": 1.7e308, "y": -1e308, "z": 0.0, "r": 1.5})),
         (c.GOTO, b'{"x_m": 1.5, "y_m": -2.25, "z_m": 3, "heading_deg": 90}'),
         (c.KEEP_HEADING, msgpack.packb({"heading_deg": 180})),
         (c.KEEP_HEADING, msgpack.packb({"off": True})),

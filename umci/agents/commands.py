@@ -20,14 +20,16 @@ mode            the flight mode (``manual``, ``stabilize``, ``depth_hold``, ...)
 cancel          cancel the order of ``ticket`` (from a command's reply)
 =============== ================================================================
 
-Every bound comes from the field table of the order that carries the value
-(:mod:`umci.stack.orders`): a payload field is declared with the wire field it
-travels in and the scale between them (metres per centimetre, stick units per full
-stick), so the validator, the encoder and :func:`render_markdown` (the table in
-``docs/runtime.md``) cannot disagree. Types are strict: a flag is ``true`` or
-``false`` only, a number is an int or a float (never a boolean or a string, which
-lax parsing would take as 1 or convert), an integer field takes a float only when
-it is integral, and NaN and infinities are refused.
+A command is a row of :data:`COMMANDS`: the order it builds and its payload fields,
+each an attribute of that order (in the client's unit where it differs: a full stick
+is 127 of Move's) or a field of the command alone. The payload's *types* are checked
+first, strictly: a flag is ``true`` or ``false`` only, a number is an int or a float
+(never a boolean or a string, which lax parsing would take as 1 or convert), an
+integer field takes a float only when it is integral, and NaN and infinities are
+refused. Its *values* are then checked by building the order and encoding it
+(:meth:`umci.stack.bits.Layout.problems`): every bound and rule is the field
+table's (:mod:`umci.stack.orders`), so the validator, the encoder and
+:func:`render_markdown` (the table in ``docs/runtime.md``) cannot disagree.
 
 The payload is a client's bytes: at most :data:`MAX_PAYLOAD_BYTES`, parsed with
 bounded nesting (msgpack's decoder stops at its stack limit; JSON's recursion is
@@ -37,20 +39,22 @@ caught), and whatever it holds the answer is a value or a :class:`CommandError`.
 from __future__ import annotations
 
 import json
-from dataclasses import replace
-from typing import Annotated, Any, Literal
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Annotated, Any, Literal, TypeVar
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError, create_model
 from pydantic import Field as Bounded
 from pydantic_core import PydanticCustomError
 
-from umci.errors import UmciError
+from umci.errors import EncodeError, UmciError
 from umci.keys import Command
 from umci.runtime import messages
-from umci.stack.bits import Field, Layout
+from umci.stack.bits import Field, Form, Layout, Scale
 from umci.stack.operator_session import OperatorSession, OrderRejected
 from umci.stack.orders import (
-    CM_PER_M,
+    ROI_CORNERS,
     STICK_LIMIT,
     DisableKeepOrientation,
     GoTo,
@@ -74,11 +78,6 @@ class CommandError(UmciError):
     """A command that cannot be carried out, and why."""
 
 
-def _wire_field(layout: Layout, name: str) -> Field:
-    """The field ``name`` of ``layout`` (a KeyError is a bug of this module)."""
-    return next(f for f in layout.fields if f.name == name)
-
-
 def _numbers_only(value: object) -> object:
     """Refuse what lax parsing would turn into a number: ``true`` is not 1, ``"3"`` not 3."""
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -88,139 +87,116 @@ def _numbers_only(value: object) -> object:
     return value
 
 
-def _integer(layout: Layout, name: str) -> Any:
-    """An integer payload field bounded as the wire field ``layout.name`` is."""
-    wire = _wire_field(layout, name)
-    lo, hi = wire.bounds
-    return Annotated[
-        int,
-        Bounded(ge=lo, le=hi, json_schema_extra={"wire": f"{layout.name}.{name}"}),
-        BeforeValidator(_numbers_only),
-    ]
-
-
-def _scaled(layout: Layout, name: str, per_unit: int) -> Any:
-    """A number whose wire field ``layout.name`` carries ``per_unit`` steps per unit:
-    its bounds are the wire's divided by ``per_unit`` (GoTo's int16 centimetres are
-    -327.68..327.67 m)."""
-    wire = _wire_field(layout, name)
-    lo, hi = wire.bounds
-    return Annotated[
-        float,
-        Bounded(
-            ge=lo / per_unit,
-            le=hi / per_unit,
-            json_schema_extra={"wire": f"{layout.name}.{name}", "per_unit": per_unit},
-        ),
-        BeforeValidator(_numbers_only),
-    ]
-
-
-def _flag(layout: Layout, name: str) -> Any:
-    """A flag payload field: ``true`` or ``false``, nothing else."""
-    wire = _wire_field(layout, name)
-    if wire.bounds != (0, 1):
-        raise TypeError(f"{layout.name}.{name} is no flag")
-    return Annotated[
-        bool, Bounded(strict=True, json_schema_extra={"wire": f"{layout.name}.{name}"})
-    ]
-
-
+_NUMBER = Annotated[float, BeforeValidator(_numbers_only)]
+_INTEGER = Annotated[int, BeforeValidator(_numbers_only)]
 _STRICT_BOOL = Annotated[bool, Bounded(strict=True)]
+#: A payload field's default when the client must give it.
+REQUIRED: Any = ...
+
+
+@dataclass(frozen=True)
+class Param:
+    """A payload field that is the attribute of the same name of the command's order.
+
+    ``scale`` is the attribute's steps per payload unit where they differ (a
+    velocity's 1.0 is a full stick, 127 of Move's); ``kind``, when given, narrows the
+    type the field table gives (a client may not ask for the mode ``unknown``).
+    """
+
+    name: str
+    default: Any = REQUIRED
+    scale: Scale | None = None
+    kind: Any = None
+
+
+@dataclass(frozen=True)
+class Own:
+    """A payload field of the command alone, not an order's (``off``, ``ticket``)."""
+
+    name: str
+    kind: Any
+    default: Any = REQUIRED
+
+
+@dataclass(frozen=True)
+class Spec:
+    """The order a command builds (None: it orders nothing), from which payload fields."""
+
+    order: type[Order] | None
+    params: tuple[Param | Own, ...]
+
+
+#: Modes a client may ask for: every flight mode but ``unknown``, which only a
+#: status reports.
+_MODES = tuple(mode.label for mode in NavMode if mode is not NavMode.UNKNOWN)
+_TICKET = Annotated[int, Bounded(ge=1), BeforeValidator(_numbers_only)]
+#: A velocity's unit: a full stick, Move's 127.
+FULL_STICK = Scale(STICK_LIMIT, "full stick")
+
+#: Each command's order and payload, in the order of the docs.
+COMMANDS: dict[Command, Spec] = {
+    Command.VELOCITY: Spec(Move, tuple(Param(a, 0.0, scale=FULL_STICK) for a in "xyzr")),
+    Command.GOTO: Spec(GoTo, (Param("x_m"), Param("y_m"), Param("z_m"), Param("heading_deg", 0))),
+    Command.KEEP_HEADING: Spec(
+        KeepOrientation, (Param("heading_deg", None), Own("off", _STRICT_BOOL, False))
+    ),
+    Command.HOLD_CHANNEL: Spec(HoldChannel, (Param("seconds"),)),
+    Command.IMAGE_SETTINGS: Spec(
+        ImageSettings,
+        (Param("size_bytes"), Param("roi", (0, 0, 0, 0)), Param("shift", 0), Param("mono", True)),
+    ),
+    Command.ARM: Spec(Move, (Param("arm"),)),
+    Command.MODE: Spec(Move, (Param("mode", kind=Literal[_MODES]),)),
+    Command.CANCEL: Spec(None, (Own("ticket", _TICKET),)),
+}
+
+
+_O = TypeVar("_O", bound=Order)
 
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
-class _Velocity(_Strict):
-    """Sticks as fractions of a full stick (Move's -127..127)."""
-
-    x: _scaled(Move.LAYOUT, "x", STICK_LIMIT) = 0.0
-    y: _scaled(Move.LAYOUT, "y", STICK_LIMIT) = 0.0
-    z: _scaled(Move.LAYOUT, "z", STICK_LIMIT) = 0.0
-    r: _scaled(Move.LAYOUT, "r", STICK_LIMIT) = 0.0
+def _wires(layout: Layout, param: Param) -> tuple[Field, ...]:
+    """The table fields that carry ``param``: one, or a tuple attribute's items."""
+    return layout.items.get(param.name) or (layout.field(param.name),)
 
 
-class _GoTo(_Strict):
-    x_m: _scaled(GoTo.LAYOUT, "x_cm", CM_PER_M)
-    y_m: _scaled(GoTo.LAYOUT, "y_cm", CM_PER_M)
-    z_m: _scaled(GoTo.LAYOUT, "z_cm", CM_PER_M)
-    heading_deg: _integer(GoTo.LAYOUT, "heading_deg") = 0
+def _is_number(param: Param, wire: Field) -> bool:
+    """Whether a payload field takes any number (it is scaled) or integers only."""
+    return param.scale is not None or wire.scale is not None
 
 
-_HEADING = _wire_field(KeepOrientation.LAYOUT, "heading_deg").bounds
+def _type(layout: Layout, param: Param) -> Any:
+    """The type a payload field is checked against: the one its table field gives."""
+    wires = _wires(layout, param)
+    if param.kind is not None:
+        return param.kind
+    if len(wires) > 1:
+        return tuple[tuple(_INTEGER for _ in wires)]  # type: ignore[misc]
+    wire = wires[0]
+    if wire.enum is not None:
+        return Literal[tuple(m.name.lower() for m in wire.enum)]
+    if wire.form is Form.FLAG:
+        return _STRICT_BOOL
+    return _NUMBER if _is_number(param, wire) else _INTEGER
 
 
-class _KeepHeading(_Strict):
-    heading_deg: _integer(KeepOrientation.LAYOUT, "heading_deg") | None = None
-    off: _STRICT_BOOL = False
-
-    @model_validator(mode="after")
-    def _one_of(self) -> _KeepHeading:
-        """A heading to hold or ``off``: both at once is a client's mistake, not a choice."""
-        if self.off == (self.heading_deg is not None):
-            lo, hi = _HEADING
-            raise ValueError(f"give heading_deg ({lo}..{hi}) or off: true, one of them")
-        return self
-
-
-class _HoldChannel(_Strict):
-    seconds: _integer(HoldChannel.LAYOUT, "seconds")
+def _payload_model(command: Command, spec: Spec) -> type[_Strict]:
+    """The pydantic model of a command's payload: its fields' types and defaults."""
+    fields: dict[str, Any] = {}
+    for p in spec.params:
+        if isinstance(p, Own) or spec.order is None:
+            fields[p.name] = (p.kind, p.default)
+        else:
+            kind = _type(spec.order.LAYOUT, p)
+            fields[p.name] = (kind | None if p.default is None else kind, p.default)
+    return create_model(f"_{command.name.title()}", __base__=_Strict, **fields)
 
 
-_IMAGE = ImageSettings.LAYOUT
-#: The ROI's corners, in the order of the payload's ``roi`` list and of the table.
-ROI_CORNERS = ("x0", "y0", "x1", "y1")
-
-
-class _ImageSettings(_Strict):
-    size_bytes: _integer(_IMAGE, "size_bytes")
-    roi: tuple[
-        _integer(_IMAGE, "x0"),
-        _integer(_IMAGE, "y0"),
-        _integer(_IMAGE, "x1"),
-        _integer(_IMAGE, "y1"),
-    ] = (0, 0, 0, 0)
-    shift: _integer(_IMAGE, "shift") = 0
-    mono: _flag(_IMAGE, "mono") = True
-
-    @model_validator(mode="after")
-    def _corners_in_order(self) -> _ImageSettings:
-        x0, y0, x1, y1 = self.roi
-        if x1 < x0 or y1 < y0:
-            raise ValueError(f"roi {list(self.roi)} must have x0 <= x1 and y0 <= y1")
-        return self
-
-
-class _Arm(_Strict):
-    arm: _flag(Move.LAYOUT, "arm")
-
-
-#: Modes a client may ask for: every flight mode but ``unknown``, which only a
-#: status reports.
-_MODES = tuple(mode.label for mode in NavMode if mode is not NavMode.UNKNOWN)
-
-
-class _Mode(_Strict):
-    mode: Annotated[Literal[_MODES], Bounded(json_schema_extra={"wire": "move.mode"})]
-
-
-class _Cancel(_Strict):
-    ticket: Annotated[int, Bounded(ge=1), BeforeValidator(_numbers_only)]
-
-
-#: Each command's payload model, in the order of the docs.
-MODELS: dict[Command, type[_Strict]] = {
-    Command.VELOCITY: _Velocity,
-    Command.GOTO: _GoTo,
-    Command.KEEP_HEADING: _KeepHeading,
-    Command.HOLD_CHANNEL: _HoldChannel,
-    Command.IMAGE_SETTINGS: _ImageSettings,
-    Command.ARM: _Arm,
-    Command.MODE: _Mode,
-    Command.CANCEL: _Cancel,
-}
+#: Each command's payload model, built from its row of :data:`COMMANDS`.
+_MODELS = {command: _payload_model(command, spec) for command, spec in COMMANDS.items()}
 
 
 def parse_payload(data: bytes) -> dict[str, Any]:
@@ -252,110 +228,152 @@ def _where(loc: tuple[int | str, ...]) -> str:
     return ".".join(parts) or "payload"
 
 
-def _validate(model: type[_Strict], values: dict[str, Any]) -> Any:
-    try:
-        return model.model_validate(values)
-    except ValidationError as exc:
-        problems = "; ".join(f"{_where(e['loc'])}: {e['msg']}" for e in exc.errors())
-        raise CommandError(_cut(problems)) from None
-
-
 def _cut(message: str) -> str:
     return message if len(message) <= MAX_ERROR_CHARS else message[:MAX_ERROR_CHARS] + "..."
 
 
-def _sticks(value: float) -> int:
-    return round(STICK_LIMIT * value)
+def _payload(command: Command, values: dict[str, Any]) -> dict[str, Any]:
+    """The payload's fields, their types checked (their values are the encoder's)."""
+    try:
+        model = _MODELS[command].model_validate(values)
+    except ValidationError as exc:
+        problems = "; ".join(f"{_where(e['loc'])}: {e['msg']}" for e in exc.errors())
+        raise CommandError(_cut(problems)) from None
+    return {p.name: getattr(model, p.name) for p in COMMANDS[command].params}
+
+
+def _attributes(spec: Spec, payload: Mapping[str, Any]) -> dict[str, Any]:
+    """The order attributes the payload gives (a field left out as None gives none)."""
+    assert spec.order is not None
+    out: dict[str, Any] = {}
+    for p in spec.params:
+        value = payload[p.name]
+        if isinstance(p, Own) or value is None:
+            continue
+        wire = spec.order.LAYOUT.field(p.name)
+        if wire.enum is not None:
+            value = wire.enum[value.upper()]
+        elif p.scale is not None:
+            value = p.scale.steps(value, wire.bounds)
+        out[p.name] = value
+    return out
+
+
+def _encodes(spec: Spec, order: _O, payload: Mapping[str, Any]) -> _O:
+    """``order``, if it encodes; else CommandError naming each payload field that does not."""
+    problems = order.LAYOUT.problems(order)
+    if problems:
+        raise CommandError(_cut("; ".join(_problem(spec, payload, e) for e in problems)))
+    return order
+
+
+def _problem(spec: Spec, payload: Mapping[str, Any], error: EncodeError) -> str:
+    """An encoder's error in the client's terms: its payload field, value and range."""
+    assert spec.order is not None
+    layout = spec.order.LAYOUT
+    said = str(error).removeprefix(f"{error.field}: ")
+    for p in spec.params:
+        if isinstance(p, Own):
+            continue
+        wires = _wires(layout, p)
+        for k, wire in enumerate(wires):
+            name, value = (p.name, payload[p.name]) if len(wires) == 1 else (
+                f"{p.name}.{wire.name}", payload[p.name][k]
+            )  # fmt: skip
+            range_error = error.field == f"{layout.name}.{wire.name}" or (
+                error.field == f"{layout.name}.{p.name}" and wire.scale is not None
+            )
+            if range_error:
+                return f"{name}: {value!r} is out of range {_range(p, wire)} ({error.field})"
+        if error.field == f"{layout.name}.{p.name}":  # a rule across the items: its words
+            return f"{p.name}: {said}"
+    return str(error)
+
+
+def _per(param: Param, wire: Field) -> int:
+    """Wire steps per payload unit."""
+    steps = [s.per_unit for s in (param.scale, wire.scale) if s is not None]
+    return math.prod(steps)
+
+
+def _range(param: Param, wire: Field) -> str:
+    """A field's bounds in the payload's units."""
+    lo, hi = wire.bounds
+    per = _per(param, wire)
+    return f"{lo / per:g}..{hi / per:g}" if _is_number(param, wire) else f"{lo}..{hi}"
 
 
 def velocity(values: dict[str, Any]) -> tuple[float, float, float, float]:
     """A ``velocity`` payload's sticks (x, y, z, r, fractions of a full stick), checked as
     the operator agent checks them; CommandError names what is wrong. The console
     checks a browser's sticks with it before pacing them."""
-    v = _validate(_Velocity, values)
-    return v.x, v.y, v.z, v.r
+    spec = COMMANDS[Command.VELOCITY]
+    v = _payload(Command.VELOCITY, values)
+    _encodes(spec, Move(**_attributes(spec, v)), v)
+    return v["x"], v["y"], v["z"], v["r"]
 
 
 def apply(
     session: OperatorSession, command: Command, values: dict[str, Any], now: float
 ) -> dict[str, Any]:
     """Carry out ``command`` on ``session``; the reply's fields, or CommandError."""
-    if command is Command.VELOCITY:
-        v = _validate(_Velocity, values)
-        move = session.move
-        session.set_move(
-            replace(move, x=_sticks(v.x), y=_sticks(v.y), z=_sticks(v.z), r=_sticks(v.r))
-        )
+    spec = COMMANDS[command]
+    payload = _payload(command, values)
+    if spec.order is None:  # cancel
+        ticket = payload["ticket"]
+        if ticket not in session.tickets:
+            raise CommandError(f"no order with ticket {ticket}")
+        session.cancel(ticket, now)
+        return {"ok": True, "ticket": ticket, "state": session.tickets[ticket].state.value}
+    attributes = _attributes(spec, payload)
+    if spec.order is Move:  # the sticks, arming and mode of every PDU, not an order
+        if command is Command.ARM:
+            attributes["disarm"] = not attributes["arm"]
+        session.set_move(_encodes(spec, replace(session.move, **attributes), payload))
         return {"ok": True}
-    if command is Command.ARM:
-        a = _validate(_Arm, values)
-        session.set_move(replace(session.move, arm=a.arm, disarm=not a.arm))
-        return {"ok": True}
-    if command is Command.MODE:
-        m = _validate(_Mode, values)
-        session.set_move(replace(session.move, mode=NavMode[m.mode.upper()]))
-        return {"ok": True}
-    if command is Command.CANCEL:
-        c = _validate(_Cancel, values)
-        if c.ticket not in session.tickets:
-            raise CommandError(f"no order with ticket {c.ticket}")
-        session.cancel(c.ticket, now)
-        return {"ok": True, "ticket": c.ticket, "state": session.tickets[c.ticket].state.value}
-    order = _order(command, values)
+    order: Order
+    if command is Command.KEEP_HEADING and payload["off"] == (payload["heading_deg"] is not None):
+        lo, hi = KeepOrientation.LAYOUT.field("heading_deg").bounds
+        raise CommandError(f"give heading_deg ({lo}..{hi}) or off: true, one of them")
+    if command is Command.KEEP_HEADING and payload["off"]:
+        order = DisableKeepOrientation()
+    else:
+        order = _encodes(spec, spec.order(**attributes), payload)
     try:
-        ticket = session.submit(order, now)
-    except OrderRejected as exc:  # the queue is full, or the order does not encode
+        queued = session.submit(order, now)
+    except OrderRejected as exc:  # the queue is full
         raise CommandError(_cut(str(exc))) from None
-    return {"ok": True, "ticket": ticket.id, "state": ticket.state.value}
-
-
-def _order(command: Command, values: dict[str, Any]) -> Order:
-    if command is Command.GOTO:
-        g = _validate(_GoTo, values)
-        return GoTo(g.x_m, g.y_m, g.z_m, g.heading_deg)
-    if command is Command.KEEP_HEADING:
-        k = _validate(_KeepHeading, values)
-        return DisableKeepOrientation() if k.off else KeepOrientation(k.heading_deg)
-    if command is Command.HOLD_CHANNEL:
-        return HoldChannel(_validate(_HoldChannel, values).seconds)
-    i = _validate(_ImageSettings, values)
-    return ImageSettings(i.roi, i.shift, i.mono, i.size_bytes)
+    return {"ok": True, "ticket": queued.id, "state": queued.state.value}
 
 
 # --- the docs' table --------------------------------------------------------------------
 
 
-def _range(schema: dict[str, Any]) -> str:
-    """A field's allowed values, from its JSON schema."""
+def _allowed(spec: Spec, param: Param | Own, schema: dict[str, Any]) -> tuple[str, str]:
+    """A payload field's allowed values and the wire field it travels in."""
     if "anyOf" in schema:  # an optional field: its non-null alternative
         schema = next(s for s in schema["anyOf"] if s.get("type") != "null")
-    kind = schema.get("type")
+    if isinstance(param, Own) or spec.order is None:
+        if schema.get("type") == "boolean":
+            return "`true` or `false`", "—"
+        return f"≥ {schema['minimum']}", "—"
+    layout = spec.order.LAYOUT
+    wires = _wires(layout, param)
+    wire = wires[0]
+    if len(wires) > 1:
+        ranges = [_range(param, w) for w in wires]
+        same = ranges[0] if len(set(ranges)) == 1 else " / ".join(ranges)
+        rules = "".join(f", {r.doc}" for r in layout.rules if r.attr == param.name)
+        names = ", ".join(w.name for w in wires)
+        travels = f"`{layout.name}.{{{','.join(w.name for w in wires)}}}`"
+        return f"[{names}], each {same}{rules}", travels
+    travels = f"`{layout.name}.{wire.name}`"
     if "enum" in schema:
-        return ", ".join(f"`{v}`" for v in schema["enum"])
-    if kind == "boolean":
-        return "`true` or `false`"
-    if kind == "array":
-        corners = ", ".join(ROI_CORNERS)
-        items = [_range(item) for item in schema["prefixItems"]]
-        same = items[0] if len(set(items)) == 1 else " / ".join(items)
-        return f"[{corners}], each {same}, x0 ≤ x1, y0 ≤ y1"
-    lo, hi = schema.get("minimum"), schema.get("maximum")
-    if kind == "number":
-        return f"{lo:g}..{hi:g}"
-    return f"{lo}..{hi}" if hi is not None else f"≥ {lo}"
-
-
-def _wire(schema: dict[str, Any]) -> str:
-    if "anyOf" in schema:
-        schema = next(s for s in schema["anyOf"] if s.get("type") != "null")
-    if schema.get("type") == "array":
-        wires = [item["wire"] for item in schema["prefixItems"]]
-        return f"`{wires[0].split('.')[0]}.{{{','.join(w.split('.')[1] for w in wires)}}}`"
-    wire = schema.get("wire")
-    if wire is None:
-        return "—"
-    per_unit = schema.get("per_unit")
-    return f"`{wire}` / {per_unit}" if per_unit else f"`{wire}`"
+        return ", ".join(f"`{v}`" for v in schema["enum"]), travels
+    if wire.form is Form.FLAG:
+        return "`true` or `false`", travels
+    per = _per(param, wire)
+    return _range(param, wire), f"{travels} / {per}" if per > 1 else travels
 
 
 def render_markdown() -> str:
@@ -364,18 +382,20 @@ def render_markdown() -> str:
         "| command | field | type | allowed | default | wire field |",
         "|---|---|---|---|---|---|",
     ]
-    for command, model in MODELS.items():
-        schema = model.model_json_schema()
+    for command, spec in COMMANDS.items():
+        schema = _MODELS[command].model_json_schema()
         required = set(schema.get("required", ()))
-        for name, field in schema["properties"].items():
+        for param in spec.params:
+            field = schema["properties"][param.name]
             kind = field.get("type") or next(
                 s["type"] for s in field["anyOf"] if s.get("type") != "null"
             )
             if "enum" in field:
                 kind = "string"
-            default = "required" if name in required else json.dumps(field.get("default"))
+            default = "required" if param.name in required else json.dumps(field.get("default"))
+            allowed, travels = _allowed(spec, param, field)
             rows.append(
-                f"| `{command.value}` | `{name}` | {kind} | {_range(field)} | {default} "
-                f"| {_wire(field)} |"
+                f"| `{command.value}` | `{param.name}` | {kind} | {allowed} | {default} "
+                f"| {travels} |"
             )
     return "\n".join(rows) + "\n"

@@ -2,9 +2,10 @@
 
 A serial line gives bytes in chunks of any size, with noise, half frames after a
 reconnection, modem chatter and payload bytes that happen to equal the preamble.
-:class:`Deframer` keeps what it has not decided on yet and, for every preamble
-(``0x55``; three of them in the ``waframe`` framing), reads the length, waits for the
-whole frame and checks the CRC. A frame that fails is a false start: scanning
+:class:`Deframer` keeps what it has not decided on yet and scans it with the
+scanner of modem packets (:func:`umci.stack.frame.scan_frames`): for every preamble
+(``0x55``; three of them in the ``waframe`` framing) it reads the length, waits for
+the whole frame and checks the CRC. A frame that fails is a false start: scanning
 resumes one byte after its preamble, so a good frame hidden inside the bytes of a
 false one (after garbage, a corrupted length byte or a stray ``0x55``) is still found.
 
@@ -19,25 +20,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from umci.stack.crc import crc16_ok
-from umci.stack.frame import MAX_PAYLOAD, Frame, Framing, frame_format, inspect_frame
+from umci.stack.frame import MAX_PAYLOAD, Frame, Framing, scan_frames
 
 
 @dataclass
 class DeframerStats:
-    """What the deframer has seen so far."""
+    """What the deframer has seen so far: the sums of its scans' counts (``Scan``)."""
 
     frames: int = 0
-    #: bytes that were not part of any good frame (noise, false preambles)
     bytes_skipped: int = 0
-    #: candidates (a preamble and a plausible length) whose CRC did not match
     crc_failures: int = 0
-    #: candidates whose length byte exceeded the largest payload allowed
     length_errors: int = 0
 
 
 class Deframer:
-    """Turns a byte stream into frames of one framing."""
+    """Turns a byte stream into frames of one framing (with :func:`scan_frames`)."""
 
     def __init__(self, framing: Framing | str = Framing.UMCI, *, max_payload: int = MAX_PAYLOAD):
         if not 0 <= max_payload <= MAX_PAYLOAD:
@@ -45,7 +42,6 @@ class Deframer:
         self.framing = Framing(framing)
         self.max_payload = max_payload
         self.stats = DeframerStats()
-        self._fmt = frame_format(self.framing)
         self._buf = bytearray()
 
     @property
@@ -56,60 +52,18 @@ class Deframer:
     def feed(self, chunk: bytes | bytearray | memoryview) -> list[Frame]:
         """Add bytes from the stream; return the frames they complete, in order."""
         self._buf += chunk
-        return self._scan(flush=False)
+        return self._scan(final=False)
 
     def idle(self) -> list[Frame]:
         """The stream went quiet: drop unfinished candidates, return frames found behind them."""
-        return self._scan(flush=True)
+        return self._scan(final=True)
 
-    def _scan(self, *, flush: bool) -> list[Frame]:
-        buf, fmt, stats = self._buf, self._fmt, self.stats
-        frames: list[Frame] = []
-        pos, end = 0, len(buf)
-        while pos < end:
-            start = buf.find(fmt.preamble, pos)
-            if start < 0:
-                # Keep a tail that may be the start of a multi-byte preamble.
-                keep = 0 if flush else self._preamble_prefix(buf, pos, end)
-                stats.bytes_skipped += end - keep - pos
-                pos = end - keep
-                break
-            stats.bytes_skipped += start - pos
-            pos = start
-            if end - pos < fmt.header_size:
-                if not flush:
-                    break
-                stats.bytes_skipped += 1
-                pos += 1
-                continue
-            length = buf[pos + fmt.length_index]
-            if length > self.max_payload:
-                stats.length_errors += 1
-                stats.bytes_skipped += 1
-                pos += 1
-                continue
-            size = fmt.size(length)
-            if end - pos < size:
-                if not flush:
-                    break
-                stats.bytes_skipped += 1
-                pos += 1
-                continue
-            if not crc16_ok(memoryview(buf)[pos + fmt.crc_from : pos + size]):
-                stats.crc_failures += 1
-                stats.bytes_skipped += 1
-                pos += 1
-                continue
-            frames.append(inspect_frame(bytes(buf[pos : pos + size]), self.framing)[0])
-            stats.frames += 1
-            pos += size
-        del buf[:pos]
-        return frames
-
-    def _preamble_prefix(self, buf: bytearray, pos: int, end: int) -> int:
-        """Length of the longest tail of ``buf[pos:end]`` that begins the preamble."""
-        preamble = self._fmt.preamble
-        for n in range(min(len(preamble) - 1, end - pos), 0, -1):
-            if buf[end - n : end] == preamble[:n]:
-                return n
-        return 0
+    def _scan(self, *, final: bool) -> list[Frame]:
+        scan = scan_frames(self._buf, self.framing, final=final, max_payload=self.max_payload)
+        stats = self.stats
+        stats.frames += len(scan.frames)
+        stats.bytes_skipped += scan.bytes_skipped
+        stats.crc_failures += scan.crc_failures
+        stats.length_errors += scan.length_errors
+        del self._buf[: scan.consumed]
+        return list(scan.frames)

@@ -164,7 +164,7 @@ def inspect_frame(data: bytes, framing: Framing | str = Framing.UMCI) -> tuple[F
 
 def _parse(data: bytes, fmt: FrameFormat) -> tuple[Frame, bool]:
     """The frame in ``data`` and whether its CRC matches, the preamble and the length
-    already checked (by :func:`inspect_frame`, or by :func:`split_packet`'s scan)."""
+    already checked (by :func:`inspect_frame`, or by :func:`scan_frames`)."""
     payload = data[fmt.header_size : len(data) - CRC_SIZE]
     crc_ok = crc16_ok(data[fmt.crc_from :])
     if not fmt.has_addresses:
@@ -229,41 +229,103 @@ def repair_single_bit(data: bytes, framing: Framing | str = Framing.UMCI) -> byt
     return repaired
 
 
+@dataclass(frozen=True)
+class Scan:
+    """What one :func:`scan_frames` found, and what it passed over."""
+
+    frames: tuple[Frame, ...]
+    #: bytes decided on; the rest (an unfinished candidate, a partial preamble) waits
+    consumed: int
+    #: bytes that were not part of any good frame (noise, false preambles)
+    bytes_skipped: int = 0
+    #: candidates (a preamble and a plausible length) whose CRC did not match
+    crc_failures: int = 0
+    #: candidates whose length byte exceeded the largest payload allowed
+    length_errors: int = 0
+    #: frames put back by :func:`repair_single_bit`
+    repaired: int = 0
+
+
+def scan_frames(
+    data: bytes | bytearray,
+    framing: Framing | str = Framing.UMCI,
+    *,
+    final: bool = True,
+    repair: bool = False,
+    max_payload: int = MAX_PAYLOAD,
+) -> Scan:
+    """The frames in ``data``: the one scanner of a modem packet and of a serial stream.
+
+    For every preamble it reads the length and checks the CRC of the whole candidate;
+    one that fails is a false start, and scanning resumes one byte after its
+    preamble, so a good frame hidden inside a false one (after garbage, a corrupted
+    length or a payload byte equal to the preamble) is still found. Where a frame is
+    due (the start, the end of the frame before) a bad one may be repaired
+    (``repair``); past one that cannot be, only frames whose CRC matches as they are
+    count, since a single-bit syndrome matches a random false start one time in a
+    hundred. Unless ``final``, a candidate cut short by the end of ``data`` (and a
+    tail that may begin a preamble) is left unconsumed, to be scanned again with the
+    bytes that follow.
+    """
+    framing = _framing(framing)
+    fmt = FORMATS[framing]
+    preamble, end = fmt.preamble, len(data)
+    frames: list[Frame] = []
+    skipped = crc_failures = length_errors = repaired = 0
+    pos, due = 0, True
+    while pos < end:
+        if not (due and repair):
+            start = data.find(preamble, pos)
+            if start < 0:
+                keep = 0 if final else _preamble_prefix(data, pos, preamble)
+                skipped += end - keep - pos
+                pos = end - keep
+                break
+            skipped += start - pos
+            pos = start
+        size = fmt.size(data[pos + fmt.length_index]) if end - pos >= fmt.header_size else 0
+        if size and size - fmt.overhead > max_payload:
+            length_errors += 1
+        elif not size or end - pos < size:
+            if not final:
+                break
+        else:
+            candidate = bytes(data[pos : pos + size])
+            if candidate.startswith(preamble):
+                frame, crc_ok = _parse(candidate, fmt)
+                if crc_ok:
+                    frames.append(frame)
+                    pos, due = pos + size, True
+                    continue
+                crc_failures += 1
+            fixed = repair_single_bit(candidate, framing) if due and repair else None
+            if fixed is not None:
+                frames.append(_parse(fixed, fmt)[0])
+                repaired += 1
+                pos, due = pos + size, True
+                continue
+        due = False
+        skipped += 1
+        pos += 1
+    return Scan(tuple(frames), pos, skipped, crc_failures, length_errors, repaired)
+
+
+def _preamble_prefix(data: bytes | bytearray, pos: int, preamble: bytes) -> int:
+    """Length of the longest tail of ``data[pos:]`` that begins the preamble."""
+    end = len(data)
+    for n in range(min(len(preamble) - 1, end - pos), 0, -1):
+        if data[end - n : end] == preamble[:n]:
+            return n
+    return 0
+
+
 def split_packet(
     data: bytes, framing: Framing | str = Framing.UMCI, *, repair: bool = False
 ) -> tuple[list[Frame], int]:
     """The frames of one modem packet (one transmission), and how many were repaired.
 
-    A packet is frames back to back: one, or several when a ROV bursts image trunks.
-    Where a frame is due (the packet's start, the end of the frame before) a bad one
-    may be repaired (``repair``); past a frame that cannot be, scanning hunts for the
-    next preamble and accepts only frames whose CRC matches as they are, since a
-    single-bit syndrome matches a random false start one time in a hundred.
+    A packet is frames back to back: one, or several when a ROV bursts image trunks
+    (:func:`scan_frames` finds them, repairing a bad one where it is due).
     """
-    fmt = FORMATS[_framing(framing)]
-    data = bytes(data)
-    frames: list[Frame] = []
-    repaired = 0
-    pos, due = 0, True
-    while pos + fmt.overhead <= len(data):
-        size = fmt.size(data[pos + fmt.length_index])
-        candidate = data[pos : pos + size]
-        whole = len(candidate) == size
-        if whole and candidate.startswith(fmt.preamble):
-            frame, crc_ok = _parse(candidate, fmt)
-            if crc_ok:
-                frames.append(frame)
-                pos, due = pos + size, True
-                continue
-        if due and repair and whole:
-            fixed = repair_single_bit(candidate, framing)
-            if fixed is not None:
-                frames.append(inspect_frame(fixed, framing)[0])
-                repaired += 1
-                pos, due = pos + size, True
-                continue
-        due = False
-        pos = data.find(fmt.preamble, pos + 1)
-        if pos < 0:
-            break
-    return frames, repaired
+    scan = scan_frames(data, framing, repair=repair)
+    return list(scan.frames), scan.repaired

@@ -17,13 +17,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from umci.errors import DecodeError
-from umci.stack.bits import Field, Layout, flag, reserved
+from umci.stack.bits import Field, Form, Layout, bit, reserved
 from umci.stack.orders import NoOrder, Order, OrderType, decode_order, encode_order
 
-IMAGE_FLAGS = Layout("image_flags", [Field("eisn", 1), flag("ic"), Field("rit", 6)])
+IMAGE_FLAGS = Layout("image_flags", [Field("eisn", 1), bit("ic"), Field("rit", 6)])
 ORDER_CONTROL = Layout(
     "control",
-    [Field("oid", 1), flag("clo"), flag("pp"), reserved(1), Field("ot", 4, hi=max(OrderType))],
+    [
+        Field("oid", 1),
+        bit("clo"),
+        bit("pp"),
+        reserved(1),
+        Field("ot", 4, hi=max(OrderType), form=Form.COMPUTED),
+    ],
 )
 HEADER_SIZE = IMAGE_FLAGS.size + ORDER_CONTROL.size
 
@@ -45,30 +51,18 @@ class OperatorPdu:
 def encode_operator_pdu(pdu: OperatorPdu) -> bytes:
     """The bytes of ``pdu``; EncodeError names the field that does not fit."""
     body = encode_order(pdu.order)
-    return (
-        IMAGE_FLAGS.pack({"eisn": pdu.eisn, "ic": pdu.ic, "rit": pdu.rit})
-        + ORDER_CONTROL.pack({"oid": pdu.oid, "clo": pdu.clo, "pp": pdu.pp, "ot": pdu.order.TYPE})
-        + body
-    )
+    return IMAGE_FLAGS.pack_object(pdu) + ORDER_CONTROL.pack_object(pdu, ot=pdu.order.TYPE) + body
 
 
 def decode_operator_pdu(data: bytes) -> OperatorPdu:
     """Parse an operator PDU that fills ``data`` exactly; DecodeError otherwise."""
     data = bytes(data)
-    flags = IMAGE_FLAGS.unpack(data, 0)
-    control = ORDER_CONTROL.unpack(data, IMAGE_FLAGS.size)
-    order = decode_order(control["ot"], data, HEADER_SIZE)
+    flags = IMAGE_FLAGS.read(data, 0)
+    control = ORDER_CONTROL.read(data, IMAGE_FLAGS.size)
+    order = decode_order(control.pop("ot"), data, HEADER_SIZE)
     end = HEADER_SIZE + order.LAYOUT.size
     if len(data) != end:
         raise DecodeError(
             f"{len(data) - end} bytes after the {order.TYPE.label} order", field="pdu", offset=end
         )
-    return OperatorPdu(
-        order=order,
-        oid=control["oid"],
-        clo=bool(control["clo"]),
-        eisn=flags["eisn"],
-        ic=bool(flags["ic"]),
-        rit=flags["rit"],
-        pp=bool(control["pp"]),
-    )
+    return OperatorPdu(order=order, **flags, **control)

@@ -3,18 +3,22 @@
 Each order is a frozen dataclass in physical units (metres, degrees, seconds) with
 the field table of its body. The layouts are the original V2 ones bit for bit,
 mixed endianness included: KeepOrientation's heading and the image size are big
-endian, GoTo's fields little endian.
+endian, GoTo's fields little endian. A table also names the attribute each field
+carries (with its scale and enum), so the codec below, the JSON of ``umci frame``
+and the client command validators all derive from it: a new order is its class and
+its place in the :data:`Order` union (docs/protocol.md, "Adding a field or an order").
 """
 
 from __future__ import annotations
 
 import enum
-import math
+import typing
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import ClassVar
 
 from umci.errors import DecodeError, EncodeError
-from umci.stack.bits import Field, Layout, flag, reserved
+from umci.stack.bits import CENTIMETRES, Field, Form, Layout, Rule, flag, reserved
 
 
 class OrderType(enum.IntEnum):
@@ -58,33 +62,10 @@ class NavMode(enum.IntEnum):
 
 
 #: Positions travel as int16 centimetres.
-CM_PER_M = 100
+CM_PER_M = CENTIMETRES.per_unit
 POSITION_LIMIT_CM = (-(1 << 15), (1 << 15) - 1)
 STICK_LIMIT = 127
 HEADING_MAX_DEG = 360
-
-
-def metres_to_cm(value: float, field: str) -> int:
-    """Round metres to the wire's centimetres; reject what int16 cannot hold."""
-    lo, hi = POSITION_LIMIT_CM
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise EncodeError(f"{value!r} is not a finite number of metres", field=field)
-    if isinstance(value, float) and not math.isfinite(value):
-        raise EncodeError(f"{value!r} is not a finite number of metres", field=field)
-    # Bound the metres before scaling: 1e307 m scales to inf, which round() cannot take,
-    # and math.isfinite() cannot take an int of 400 digits.
-    near = lo / CM_PER_M - 1 <= value <= hi / CM_PER_M + 1
-    cm = round(value * CM_PER_M) if near else lo - 1
-    if not lo <= cm <= hi:
-        raise EncodeError(
-            f"{value} m is out of range {lo / CM_PER_M}..{hi / CM_PER_M} m", field=field
-        )
-    return cm
-
-
-def cm_to_metres(value: int) -> float:
-    """The metres a wire value in centimetres stands for."""
-    return value / CM_PER_M
 
 
 @dataclass(frozen=True)
@@ -93,13 +74,6 @@ class NoOrder:
 
     TYPE: ClassVar[OrderType] = OrderType.NONE
     LAYOUT: ClassVar[Layout] = Layout("none", [])
-
-    def fields(self) -> dict[str, int]:
-        return {}
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> NoOrder:
-        return cls()
 
 
 @dataclass(frozen=True)
@@ -129,32 +103,9 @@ class Move:
             flag("arm"),
             flag("disarm"),
             reserved(3),
-            Field("mode", 3, hi=max(NavMode)),
+            Field("mode", 3, hi=max(NavMode), enum=NavMode),
         ],
     )
-
-    def fields(self) -> dict[str, int]:
-        return {
-            "x": self.x,
-            "y": self.y,
-            "z": self.z,
-            "r": self.r,
-            "arm": self.arm,
-            "disarm": self.disarm,
-            "mode": self.mode,
-        }
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> Move:
-        return cls(
-            x=values["x"],
-            y=values["y"],
-            z=values["z"],
-            r=values["r"],
-            arm=bool(values["arm"]),
-            disarm=bool(values["disarm"]),
-            mode=NavMode(values["mode"]),
-        )
 
 
 @dataclass(frozen=True)
@@ -181,13 +132,6 @@ class Sticks:
         ],
     )
 
-    def fields(self) -> dict[str, int]:
-        return {"x": self.x, "y": self.y, "z": self.z, "r": self.r}
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> Sticks:
-        return cls(x=values["x"], y=values["y"], z=values["z"], r=values["r"])
-
 
 @dataclass(frozen=True)
 class KeepOrientation:
@@ -200,13 +144,6 @@ class KeepOrientation:
         "keep_orientation", [Field("heading_deg", 16, hi=HEADING_MAX_DEG)]
     )
 
-    def fields(self) -> dict[str, int]:
-        return {"heading_deg": self.heading_deg}
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> KeepOrientation:
-        return cls(heading_deg=values["heading_deg"])
-
 
 @dataclass(frozen=True)
 class HoldChannel:
@@ -217,17 +154,21 @@ class HoldChannel:
     TYPE: ClassVar[OrderType] = OrderType.HOLD_CHANNEL
     LAYOUT: ClassVar[Layout] = Layout("hold_channel", [Field("seconds", 8)])
 
-    def fields(self) -> dict[str, int]:
-        return {"seconds": self.seconds}
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> HoldChannel:
-        return cls(seconds=values["seconds"])
-
 
 #: The image size a ROV codes at before any ImageSettings order (and for an order of
 #: size 0): 10 trunks of 40 bytes, the MERBOTS GUI's packets setting in bytes.
 DEFAULT_IMAGE_BYTES = 398
+
+
+#: The ROI's corners, in the order of ``ImageSettings.roi``.
+ROI_CORNERS = ("x0", "y0", "x1", "y1")
+
+
+def _roi_out_of_order(v: Mapping[str, int]) -> str | None:
+    """An ROI is a rectangle: its first corner is the lower one on both axes."""
+    if v["x0"] <= v["x1"] and v["y0"] <= v["y1"]:
+        return None
+    return f"{tuple(v[c] for c in ROI_CORNERS)} has x1 < x0 or y1 < y0"
 
 
 @dataclass(frozen=True)
@@ -247,46 +188,14 @@ class ImageSettings:
     LAYOUT: ClassVar[Layout] = Layout(
         "image_settings",
         [
-            Field("x0", 10),
-            Field("y0", 10),
-            Field("x1", 10),
-            Field("y1", 10),
+            *(Field(corner, 10, attr="roi", item=k) for k, corner in enumerate(ROI_CORNERS)),
             Field("shift", 4),
             reserved(3),
             flag("mono"),
             Field("size_bytes", 16),
         ],
+        rules=(Rule("roi", _roi_out_of_order, "x0 ≤ x1, y0 ≤ y1"),),
     )
-
-    def fields(self) -> dict[str, int]:
-        if len(self.roi) != 4:
-            raise EncodeError(f"{self.roi!r} is not (x0, y0, x1, y1)", field="image_settings.roi")
-        x0, y0, x1, y1 = self.roi
-        if not (x0 <= x1 and y0 <= y1):
-            raise EncodeError(f"{self.roi!r} has x1 < x0 or y1 < y0", field="image_settings.roi")
-        return {
-            "x0": x0,
-            "y0": y0,
-            "x1": x1,
-            "y1": y1,
-            "shift": self.shift,
-            "mono": self.mono,
-            "size_bytes": self.size_bytes,
-        }
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> ImageSettings:
-        roi = (values["x0"], values["y0"], values["x1"], values["y1"])
-        if roi[2] < roi[0] or roi[3] < roi[1]:
-            raise DecodeError(
-                f"ROI {roi} has x1 < x0 or y1 < y0", field="image_settings.roi", offset=offset
-            )
-        return cls(
-            roi=roi,
-            shift=values["shift"],
-            mono=bool(values["mono"]),
-            size_bytes=values["size_bytes"],
-        )
 
 
 @dataclass(frozen=True)
@@ -295,13 +204,6 @@ class DisableKeepOrientation:
 
     TYPE: ClassVar[OrderType] = OrderType.DISABLE_KEEP_ORIENTATION
     LAYOUT: ClassVar[Layout] = Layout("disable_keep_orientation", [])
-
-    def fields(self) -> dict[str, int]:
-        return {}
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> DisableKeepOrientation:
-        return cls()
 
 
 @dataclass(frozen=True)
@@ -317,29 +219,15 @@ class GoTo:
     LAYOUT: ClassVar[Layout] = Layout(
         "goto",
         [
-            Field("x_cm", 16, signed=True, little_endian=True),
-            Field("y_cm", 16, signed=True, little_endian=True),
-            Field("z_cm", 16, signed=True, little_endian=True),
+            *(
+                Field(
+                    f"{a}_cm", 16, signed=True, little_endian=True, attr=f"{a}_m", scale=CENTIMETRES
+                )
+                for a in "xyz"
+            ),
             Field("heading_deg", 16, signed=True, lo=0, hi=HEADING_MAX_DEG, little_endian=True),
         ],
     )
-
-    def fields(self) -> dict[str, int]:
-        return {
-            "x_cm": metres_to_cm(self.x_m, "goto.x_m"),
-            "y_cm": metres_to_cm(self.y_m, "goto.y_m"),
-            "z_cm": metres_to_cm(self.z_m, "goto.z_m"),
-            "heading_deg": self.heading_deg,
-        }
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> GoTo:
-        return cls(
-            x_m=cm_to_metres(values["x_cm"]),
-            y_m=cm_to_metres(values["y_cm"]),
-            z_m=cm_to_metres(values["z_cm"]),
-            heading_deg=values["heading_deg"],
-        )
 
 
 @dataclass(frozen=True)
@@ -357,14 +245,7 @@ class ImageBurst:
     have: int = 0
 
     TYPE: ClassVar[OrderType] = OrderType.IMAGE_BURST
-    LAYOUT: ClassVar[Layout] = Layout("image_burst", [Field("have", 64)])
-
-    def fields(self) -> dict[str, int]:
-        return {"have": self.have}
-
-    @classmethod
-    def from_fields(cls, values: dict[str, int], offset: int) -> ImageBurst:
-        return cls(have=values["have"])
+    LAYOUT: ClassVar[Layout] = Layout("image_burst", [Field("have", 64, form=Form.BITSET)])
 
 
 Order = (
@@ -379,27 +260,16 @@ Order = (
     | Sticks
 )
 
-ORDER_CLASSES: dict[OrderType, type[Order]] = {
-    cls.TYPE: cls
-    for cls in (
-        NoOrder,
-        Move,
-        KeepOrientation,
-        HoldChannel,
-        ImageSettings,
-        DisableKeepOrientation,
-        GoTo,
-        ImageBurst,
-        Sticks,
-    )
-}
+#: Each order class by its type, read from the union above: a new order is its class,
+#: its member of :class:`OrderType` and its place in ``Order``.
+ORDER_CLASSES: dict[OrderType, type[Order]] = {cls.TYPE: cls for cls in typing.get_args(Order)}
 
 
 def encode_order(order: Order) -> bytes:
     """The body bytes of ``order`` (what follows the control byte)."""
     if type(order) not in ORDER_CLASSES.values():
         raise EncodeError(f"{order!r} is not an order", field="order")
-    return order.LAYOUT.pack(order.fields())
+    return order.LAYOUT.pack_object(order)
 
 
 def decode_order(order_type: int, data: bytes, offset: int) -> Order:
@@ -410,5 +280,4 @@ def decode_order(order_type: int, data: bytes, offset: int) -> Order:
         raise DecodeError(
             f"order type {order_type} is reserved", field="control.ot", offset=offset - 1
         ) from None
-    values = cls.LAYOUT.unpack(data, offset)
-    return cls.from_fields(values, offset)
+    return cls(**cls.LAYOUT.read(data, offset))

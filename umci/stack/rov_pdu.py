@@ -19,14 +19,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from umci.errors import DecodeError, EncodeError
-from umci.stack.bits import Field, Layout, flag
+from umci.stack.bits import Field, Form, Layout, bit
 from umci.stack.frame import MAX_PAYLOAD
 from umci.stack.status import STATUS_SIZE, RovStatus, decode_status, encode_status
 
 #: Bit 5 is unused in the original (always 0); the default profile sets it in the
 #: replies that follow a link-loss recovery, so the operator sees the ROV retraced.
-INFO = Layout("info", [flag("ft"), flag("lt"), flag("recovered"), Field("status_len", 5)])
-TRUNK_INFO = Layout("trunk_info", [Field("isn", 1), flag("ci"), Field("itsn", 6)])
+INFO = Layout(
+    "info", [bit("ft"), bit("lt"), bit("recovered"), Field("status_len", 5, form=Form.COMPUTED)]
+)
+TRUNK_INFO = Layout("trunk_info", [Field("isn", 1), bit("ci"), Field("itsn", 6)])
 HEADER_SIZE = INFO.size + STATUS_SIZE + TRUNK_INFO.size
 #: The header of a PDU without status.
 BARE_HEADER_SIZE = INFO.size + TRUNK_INFO.size
@@ -55,11 +57,9 @@ def encode_rov_pdu(pdu: RovPdu) -> bytes:
         raise EncodeError(f"{len(pdu.trunk)} bytes is more than {MAX_TRUNK}", field="trunk")
     status = b"" if pdu.status is None else encode_status(pdu.status)
     return (
-        INFO.pack(
-            {"ft": pdu.ft, "lt": pdu.lt, "recovered": pdu.recovered, "status_len": len(status)}
-        )
+        INFO.pack_object(pdu, status_len=len(status))
         + status
-        + TRUNK_INFO.pack({"isn": pdu.isn, "ci": pdu.ci, "itsn": pdu.itsn})
+        + TRUNK_INFO.pack_object(pdu)
         + bytes(pdu.trunk)
     )
 
@@ -67,8 +67,8 @@ def encode_rov_pdu(pdu: RovPdu) -> bytes:
 def decode_rov_pdu(data: bytes) -> RovPdu:
     """Parse a ROV PDU that fills ``data``; DecodeError otherwise."""
     data = bytes(data)
-    info = INFO.unpack(data, 0)
-    status_len = info["status_len"]
+    info = INFO.read(data, 0)
+    status_len = info.pop("status_len")
     if status_len not in (0, STATUS_SIZE):
         raise DecodeError(
             f"status length {status_len}, expected {STATUS_SIZE} or 0",
@@ -76,7 +76,7 @@ def decode_rov_pdu(data: bytes) -> RovPdu:
             offset=0,
         )
     status = decode_status(data, INFO.size) if status_len else None
-    trunk_info = TRUNK_INFO.unpack(data, INFO.size + status_len)
+    trunk_info = TRUNK_INFO.read(data, INFO.size + status_len)
     trunk_at = INFO.size + status_len + TRUNK_INFO.size
     # A status-less PDU has room for 12 bytes more, but its trunk belongs to an image
     # whose trunks all have one length, and the first PDU of every transmission
@@ -85,13 +85,4 @@ def decode_rov_pdu(data: bytes) -> RovPdu:
         raise DecodeError(
             f"{len(data) - trunk_at} bytes is more than {MAX_TRUNK}", field="trunk", offset=trunk_at
         )
-    return RovPdu(
-        status=status,
-        ft=bool(info["ft"]),
-        lt=bool(info["lt"]),
-        isn=trunk_info["isn"],
-        ci=bool(trunk_info["ci"]),
-        itsn=trunk_info["itsn"],
-        trunk=data[trunk_at:],
-        recovered=bool(info["recovered"]),
-    )
+    return RovPdu(status=status, trunk=data[trunk_at:], **info, **trunk_info)

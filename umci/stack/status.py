@@ -20,8 +20,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from umci.stack.bits import Field, Layout, flag, reserved
-from umci.stack.orders import HEADING_MAX_DEG, NavMode, cm_to_metres, metres_to_cm
+from umci.stack.bits import CENTIMETRES, Field, Layout, bit, flag, reserved
+from umci.stack.orders import HEADING_MAX_DEG, NavMode
 
 ANGLE_LIMIT_DEG = 180
 
@@ -33,14 +33,15 @@ STATUS = Layout(
         flag("loc"),
         flag("hold_heading"),
         flag("armed"),
-        Field("mode", 3, hi=max(NavMode)),
-        Field("x_cm", 16, signed=True, little_endian=True),
-        Field("y_cm", 16, signed=True, little_endian=True),
-        Field("z_cm", 16, signed=True, little_endian=True),
+        Field("mode", 3, hi=max(NavMode), enum=NavMode),
+        *(
+            Field(f"{a}_cm", 16, signed=True, little_endian=True, attr=f"{a}_m", scale=CENTIMETRES)
+            for a in "xyz"
+        ),
         Field("heading_deg", 9, hi=HEADING_MAX_DEG),
         Field("roll_deg", 13, signed=True, lo=-ANGLE_LIMIT_DEG, hi=ANGLE_LIMIT_DEG),
         Field("pitch_deg", 13, signed=True, lo=-ANGLE_LIMIT_DEG, hi=ANGLE_LIMIT_DEG),
-        flag("poll_echo"),
+        bit("poll_echo"),
         reserved(4),
     ],
 )
@@ -49,7 +50,7 @@ STATUS_SIZE = STATUS.size
 
 @dataclass(frozen=True)
 class RovStatus:
-    """What a ROV reports about itself, in metres and degrees."""
+    """What a ROV reports about itself, in metres and degrees (the attributes of :data:`STATUS`)."""
 
     ready: bool = True
     eoid: int = 0
@@ -69,40 +70,9 @@ class RovStatus:
 
 def encode_status(status: RovStatus) -> bytes:
     """The 12 bytes of ``status``."""
-    return STATUS.pack(
-        {
-            "ready": status.ready,
-            "eoid": status.eoid,
-            "loc": status.loc,
-            "hold_heading": status.hold_heading,
-            "armed": status.armed,
-            "mode": status.mode,
-            "x_cm": metres_to_cm(status.x_m, "status.x_m"),
-            "y_cm": metres_to_cm(status.y_m, "status.y_m"),
-            "z_cm": metres_to_cm(status.z_m, "status.z_m"),
-            "heading_deg": status.heading_deg,
-            "roll_deg": status.roll_deg,
-            "pitch_deg": status.pitch_deg,
-            "poll_echo": status.poll_echo,
-        }
-    )
+    return STATUS.pack_object(status)
 
 
 def decode_status(data: bytes, offset: int = 0) -> RovStatus:
     """The status at ``data[offset:]``."""
-    v = STATUS.unpack(data, offset)
-    return RovStatus(
-        ready=bool(v["ready"]),
-        eoid=v["eoid"],
-        loc=bool(v["loc"]),
-        hold_heading=bool(v["hold_heading"]),
-        armed=bool(v["armed"]),
-        mode=NavMode(v["mode"]),
-        x_m=cm_to_metres(v["x_cm"]),
-        y_m=cm_to_metres(v["y_cm"]),
-        z_m=cm_to_metres(v["z_cm"]),
-        heading_deg=v["heading_deg"],
-        roll_deg=v["roll_deg"],
-        pitch_deg=v["pitch_deg"],
-        poll_echo=bool(v["poll_echo"]),
-    )
+    return RovStatus(**STATUS.read(data, offset))

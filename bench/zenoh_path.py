@@ -25,7 +25,7 @@ from processes import free_port
 
 from umci import keys
 from umci.runtime import messages
-from umci.runtime.swarm import cpu_seconds
+from umci.runtime.processes import cpu_seconds
 from umci.runtime.zsession import open_session
 from umci.stack.frame import Frame, encode_frame
 

@@ -12,7 +12,7 @@ import pytest
 
 from tests.helpers import run_umci
 from umci import config
-from umci.assembly.rov_core import ModelPilot, RovCore, node_position
+from umci.assembly.rov_core import ModelPilot, RovCore
 from umci.errors import ConfigError
 from umci.models.vehicle import Vehicle
 from umci.simnet.scheduler import Scheduler
@@ -174,12 +174,12 @@ def test_the_first_reply_carries_a_trunk_before_the_autopilot_knows_the_position
         position_known = False
 
     node = MERBOTS.node("bluerov")
-    link = OneLink(DEFAULT, MERBOTS.modem_of("rf0"))
+    link = OneLink(DEFAULT, MERBOTS.modem_of("rf0").link_model())
     scheduler = Scheduler()
     sent: list[list[bytes]] = []
     rov = RovCore(
         scheduler, node, link.rov_params(), seed=1, send=sent.append, log=lambda _: None,
-        pilot=NoPositionYet(Vehicle(node_position(node), node.pose.yaw_deg)),
+        pilot=NoPositionYet(Vehicle(node.pose.position(), node.pose.yaw_deg)),
     )  # fmt: skip
     scheduler.run(0.5)  # the ROV has been up for a few vehicle steps: no poll yet
     poll = OperatorSession(link.operator_params()).next_pdu(scheduler.now)

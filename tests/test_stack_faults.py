@@ -22,8 +22,8 @@ import pytest
 from umci import config
 from umci.runtime.clock import RealTimeClock
 from umci.simnet.scheduler import Scheduler
-from umci.simnet.swarm import SwarmWorld
 from umci.simnet.world import SimOptions, World
+from umci.stack.cycle import OperatorCycle
 from umci.stack.frame import OPERATOR_ADDRESS, Frame, encode_frame
 from umci.stack.mac import IDLE_POLL_S
 from umci.stack.node import NodeStack
@@ -56,7 +56,9 @@ def test_an_order_the_wire_cannot_carry_is_rejected_and_nothing_is_queued() -> N
         session.submit(ImageSettings(roi=NEGATIVE_ROI, size_bytes=398), 0.0)
     with pytest.raises(OrderRejected, match=re.escape("heading_deg: 400 is out of range 0..360")):
         session.submit(KeepOrientation(400), 0.0)
-    with pytest.raises(OrderRejected, match="TypeError"):  # not even a tuple of numbers
+    with pytest.raises(  # not even a tuple of numbers
+        OrderRejected, match=re.escape("image_settings.roi: None is not (x0, y0, x1, y1)")
+    ):
         session.submit(ImageSettings(roi=None, size_bytes=398), 0.0)  # type: ignore[arg-type]
     assert session.tickets == {}
     assert session.pop_events() == []
@@ -148,23 +150,29 @@ class Watch:
         return collect
 
 
-def _world(scenario: config.Scenario, duration: float) -> World | SwarmWorld:
-    options = SimOptions(duration_s=duration, seed=1)
-    return World(scenario, options) if scenario is MERBOTS else SwarmWorld(scenario, options)
+def _world(scenario: config.Scenario, duration: float) -> World:
+    return World(scenario, SimOptions(duration_s=duration, seed=1))
 
 
-def _statuses(world: World | SwarmWorld, name: str) -> list[float]:
+def _statuses(world: World, name: str) -> list[float]:
     return world.recorder.records[name].statuses
 
 
-def _status_bound(world: World | SwarmWorld, name: str) -> float:
+def _status_bound(world: World, name: str) -> float:
     """The longest a status may take: the plan's bound, or a few one-link cycles."""
-    if isinstance(world, SwarmWorld):
-        return world.bounds[name]
-    return 4 * world.link.cycle_s
+    if world.fixed_cycle is None:
+        return world.plan.status_bound_s(name)
+    return 4 * world.fixed_cycle.cycle_s
 
 
-def _keeps_reporting(world: World | SwarmWorld, name: str, since: float) -> None:
+def _cycle(world: World) -> OperatorCycle:
+    """The one-link operator's fixed cycle."""
+    driver = world.operator.driver
+    assert isinstance(driver, OperatorCycle)
+    return driver
+
+
+def _keeps_reporting(world: World, name: str, since: float) -> None:
     """Statuses from ``name`` arrived after ``since`` and up to the end of the run."""
     times = [t for t in _statuses(world, name) if t >= since]
     bound = _status_bound(world, name)
@@ -182,10 +190,8 @@ def test_the_issues_order_is_refused_and_the_link_keeps_reporting(
     carries statuses for the rest of the run, and a later order is still carried out."""
     world = _world(scenario, 150.0)
     watch = Watch()
-    if isinstance(world, World):
-        world.cycle.events = watch.wrap(world.cycle.events)
-    else:
-        world.poller.events = watch.wrap(world.poller.events)
+    driver = world.operator.driver
+    driver.events = watch.wrap(driver.events)
     session = world.sessions[rov]
     rejected: list[str] = []
     tickets: dict[str, int] = {}
@@ -242,7 +248,7 @@ def test_a_transmit_that_raises_in_a_relays_slot_costs_that_slot_only() -> None:
     """TWINBOT's relay masters rf1 and answers the operator on ac0: its transmit raises
     once, in the middle of the run. In real time's manner (strict off) the fault is
     counted, and every ROV keeps reporting to the end."""
-    world = SwarmWorld(TWINBOT, SimOptions(duration_s=150.0, seed=1))
+    world = World(TWINBOT, SimOptions(duration_s=150.0, seed=1))
     world.scheduler.strict = False
     relay = world.stacks["relay"]
     relay.transmit = failing = RaisesOnce(world.scheduler, 60.0, relay.transmit)
@@ -261,7 +267,8 @@ def test_a_raising_cycle_is_surfaced_in_virtual_time_but_the_cycle_goes_on() -> 
     default) raises it out of run(), so a test sees the bug; the next cycle was
     scheduled all the same, and the link reports as before when the run goes on."""
     world = World(MERBOTS, SimOptions(duration_s=120.0, seed=1, script="teleop"))
-    world.cycle.transmit = failing = RaisesOnce(world.scheduler, 30.0, world.cycle.transmit)
+    cycle = _cycle(world)
+    cycle.transmit = failing = RaisesOnce(world.scheduler, 30.0, cycle.transmit)
     with pytest.raises(OSError, match="port went away"):
         world.scheduler.run(120.0)
     assert failing.raised is not None
@@ -275,7 +282,8 @@ def test_a_raising_event_callback_costs_neither_the_cycle_nor_the_packet() -> No
     received status, with strict off: the operator's cycle and the statuses go on."""
     world = World(MERBOTS, SimOptions(duration_s=120.0, seed=1, script="teleop"))
     world.scheduler.strict = False
-    world.cycle.events = failing = RaisesOnce(world.scheduler, 30.0, world.cycle.events)
+    cycle = _cycle(world)
+    cycle.events = failing = RaisesOnce(world.scheduler, 30.0, cycle.events)
     world.scheduler.run(120.0)
     assert failing.raised is not None
     assert world.scheduler.faults.total == 1
@@ -288,7 +296,7 @@ def test_a_slot_that_raises_inside_the_stack_is_given_its_next_one() -> None:
     polled again an idle wait later, and every later deadline brings a poll."""
     clock = Scheduler(strict=False)
     sent: list[float] = []
-    stack = NodeStack(Plan(config.load_default(), DEFAULT), "operator", clock,
+    stack = NodeStack(Plan(config.load_default().topology(), DEFAULT), "operator", clock,
                       lambda link, raw: sent.append(clock.now))  # fmt: skip
     (link,) = stack.links.values()
     broken = RaisesOnce(clock, 0.0, link.queue.pop_fitting, AssertionError("a bug in the queue"))
@@ -307,7 +315,7 @@ def test_a_raising_deliver_loses_that_frame_only() -> None:
     """A node's ``deliver`` (the ROV's session, the operator's poller) raises on one
     frame of a packet: the next frame of the same packet is still delivered."""
     clock = Scheduler(strict=False)
-    plan = Plan(config.load_default(), DEFAULT)
+    plan = Plan(config.load_default().topology(), DEFAULT)
     stack = NodeStack(plan, "relay", clock, lambda link, raw: None)
     got: list[bytes] = []
 

@@ -128,7 +128,8 @@ import sys, time
 from pathlib import Path
 from umci import config
 from umci.console.address import ConsoleAddress
-from umci.runtime.swarm import Child, Swarm
+from umci.runtime.children import Child
+from umci.runtime.swarm import Swarm
 logs = Path(sys.argv[1])
 swarm = Swarm(config.load_packaged("merbots"), logs / "s.yaml", "tcp/127.0.0.1:1", logs)
 child = Child("spawner", [sys.executable, "-c", {SPAWNER!r}], logs / "spawner.log")
@@ -323,7 +324,7 @@ def test_the_swarm_drops_garbage_on_the_keys_it_reads(zenoh_router: str, tmp_pat
 def test_the_memory_of_a_process_group_is_summed_from_proc() -> None:
     """The report's children_rss_mb sums every process of the children's groups: here
     a group of two processes holding 64 MB between them."""
-    from umci.runtime.swarm import group_rss_mb
+    from umci.runtime.processes import group_rss_mb
 
     hold = "import sys, time; block = bytearray(32 << 20); print(1, flush=True); time.sleep(60)"
     leader = subprocess.Popen(

@@ -86,11 +86,11 @@ def test_no_two_transmissions_of_a_link_overlap() -> None:
 
 
 def test_the_operators_broadcast_reaches_every_rov_once() -> None:
-    from umci.simnet.swarm import SwarmWorld
+    from umci.simnet.world import World
     from umci.stack.frame import BROADCAST_ADDRESS, Frame
     from umci.stack.operator_pdu import OperatorPdu, encode_operator_pdu
 
-    world = SwarmWorld(TWINBOT, SimOptions(duration_s=60, seed=1))
+    world = World(TWINBOT, SimOptions(duration_s=60, seed=1))
     heard: dict[str, int] = {}
     pdu = encode_operator_pdu(OperatorPdu(rit=33))  # a PDU no session sends now
     for name, rov in world.rovs.items():
@@ -104,7 +104,9 @@ def test_the_operators_broadcast_reaches_every_rov_once() -> None:
             receive(payloads)
 
         rov.receive = counting  # type: ignore[method-assign]
-    world.stacks["operator"].send(Frame(pdu, 0, BROADCAST_ADDRESS))
+    stack = world.operator.medium.stack
+    assert stack is not None
+    stack.send(Frame(pdu, 0, BROADCAST_ADDRESS))
     world.run()
     assert heard == {r.name: 1 for r in TWINBOT.rovs}
 

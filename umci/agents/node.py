@@ -1,14 +1,14 @@
-"""What every node process has: its stack on the wall clock, its links as GPLI keys.
+"""What every node process has: its links as GPLI keys, wired to its medium.
 
 Each of the node's links is the pair of GPLI keys its link plugin serves:
-transmissions go out on ``<node>/gpli/<link>/tx``, and what the plugin hands up on
+transmissions go out on ``<node>/gpli/<link>/tx`` (:class:`LinkTx`, whose
+``transmit`` the node's medium is built with), and what the plugin hands up on
 ``…/rx`` is moved from Zenoh's thread to the asyncio loop
-(:class:`~umci.runtime.clock.RealTimeClock`) and into the stack. On a multi-hop
-scenario that stack is the node's :class:`~umci.stack.node.NodeStack` (routes, TDMA,
-queues); on a one-link scenario (MERBOTS) there is nothing to route and the
-operator's fixed cycle (:mod:`umci.stack.cycle`) is the medium access, as in the
-virtual-time world: the agents then take the link's packets themselves. A
-liveliness token says the node runs, once it is ready to answer.
+(:class:`~umci.runtime.clock.RealTimeClock`) and into the medium
+(:class:`NodeLinks`). The medium is the assembly's
+(:mod:`umci.assembly.medium`): the node's :class:`~umci.stack.node.NodeStack` on a
+multi-hop scenario, the operator's fixed cycle on a one-link one (MERBOTS), as in
+virtual time. A liveliness token says the node runs, once it is ready to answer.
 
 An ``rx`` sample is anyone's on the site's Zenoh network: one that is empty or
 larger than the link's modem can have received at once is refused, and so is one
@@ -20,40 +20,71 @@ each is counted by kind in :attr:`NodeLinks.refused` (``rx_empty``,
 
 from __future__ import annotations
 
-import asyncio
+import functools
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import zenoh
 
 from umci import keys
+from umci.assembly.medium import Medium
 from umci.config import Scenario
 from umci.runtime.clock import RealTimeClock
 from umci.runtime.untrusted import DEVICE_HEADER_BYTES, Handoff, Refusals, max_transmission_bytes
-from umci.stack.cycle import OneLink, is_one_link
-from umci.stack.node import NodeStack
-from umci.stack.plan import Plan
-from umci.stack.profile import Profile
 
 log = logging.getLogger(__name__)
 
+Restarted = Callable[[str], None]
+"""``restarted(node)``: another node (re)started (see :class:`NodeLinks`)."""
+
+
+class LinkTx:
+    """The ``tx`` keys of a node's links: what its medium transmits goes to the plugins."""
+
+    def __init__(self, scenario: Scenario, name: str, session: zenoh.Session):
+        swarm = scenario.swarm
+        self._tx = {
+            link.name: session.declare_publisher(keys.gpli_tx(swarm, name, link.name))
+            for link in scenario.links_of(name)
+        }
+
+    @property
+    def names(self) -> list[str]:
+        """The node's links."""
+        return list(self._tx)
+
+    def transmit(self, link: str, frames: Sequence[bytes]) -> None:
+        """One transmission on ``link``, its frames in one packet (handed to its plugin)."""
+        self._tx[link].put(b"".join(frames))
+
+    def close(self) -> None:
+        for publisher in self._tx.values():
+            publisher.undeclare()
+
 
 class NodeLinks:
-    """A node stack wired to its GPLI keys."""
+    """A node's medium wired to its GPLI ``rx`` keys and to the swarm's liveliness."""
 
     def __init__(
         self,
         scenario: Scenario,
-        plan: Plan,
         name: str,
         session: zenoh.Session,
-        loop: asyncio.AbstractEventLoop,
-        profile: Profile,
+        clock: RealTimeClock,
+        medium: Medium,
+        *,
+        restarted: Restarted = lambda node: None,
     ):
+        """``restarted(node)``: what the agent does when another node (re)starts, run on
+        the loop before the stack gives up the poll that node may have missed, so the
+        next poll already carries what the agent sends it again."""
         self.swarm = scenario.swarm
         self.name = name
         self.session = session
-        self.clock = RealTimeClock(loop)
+        self.clock = clock
+        self.medium = medium
+        self.stack = medium.stack
+        self.restarted = restarted
         #: Samples refused, by kind (see the module).
         self.refused = Refusals(log)
         self._handoff = Handoff(self.clock.call_soon, self.refused)
@@ -63,34 +94,14 @@ class NodeLinks:
             link: max_transmission_bytes(scenario.modem_of(link)) + DEVICE_HEADER_BYTES
             for link in links
         }
-        self._tx = {
-            link: session.declare_publisher(keys.gpli_tx(self.swarm, name, link)) for link in links
-        }
-        #: The one link's profile and modem (None: a multi-hop scenario, see the module).
-        self.one_link = (
-            OneLink(profile, scenario.modem_of(links[0])) if is_one_link(scenario) else None
-        )
-        self.stack = (
-            None
-            if self.one_link
-            else NodeStack(plan, name, self.clock, self.transmit, repair=profile.repair_single_bit)
-        )
-        #: ``receive(link, packet)``: where what a link plugin hands up goes, on the loop.
-        self.receive: Callable[[str, bytes], None] = (
-            self.stack.receive if self.stack else lambda link, packet: None
-        )
         self._subscribers = [
             session.declare_subscriber(
                 keys.gpli_rx(self.swarm, name, link),
-                lambda sample, link=link: self._on_rx(link, sample),
+                functools.partial(self._on_rx, link),
             )
             for link in links
         ]
         self._token: zenoh.LivelinessToken | None = None
-        #: ``restarted(node)``: what the agent does when another node (re)starts, run on
-        #: the loop before the stack gives up the poll that node may have missed, so
-        #: the next poll already carries what the agent sends it again.
-        self.restarted: Callable[[str], None] = lambda node: None
         # When a node or the channel service restarts, a master gives up sooner the
         # poll that may have been lost (NodeStack.slave_restarted, medium_restarted).
         self._addresses = {node.name: node.address for node in scenario.nodes}
@@ -100,23 +111,13 @@ class NodeLinks:
             else None
         )
 
-    @property
-    def names(self) -> list[str]:
-        """The node's links."""
-        return list(self._tx)
-
     def start(self) -> None:
-        """Start the stack, then say the node runs: the operator polls a restarted
+        """Start the medium, then say the node runs: the operator polls a restarted
         node's subtree when its token appears, and a poll that came while the agent
         was still starting (loading DEBT, finding its autopilot) would be lost and
         waited for until overdue, two status intervals."""
-        if self.stack is not None:
-            self.stack.start()
+        self.medium.start()
         self._token = self.session.liveliness().declare_token(keys.alive(self.swarm, self.name))
-
-    def transmit(self, link: str, packet: bytes) -> None:
-        """One transmission on ``link`` (handed to its plugin)."""
-        self._tx[link].put(packet)
 
     def _on_rx(self, link: str, sample: zenoh.Sample) -> None:
         size, most = len(sample.payload), self._max_rx[link]
@@ -144,7 +145,7 @@ class NodeLinks:
             self.stack.slave_restarted(address)
 
     def _received(self, link: str, packet: bytes) -> None:
-        self.receive(link, packet)
+        self.medium.receive(link, packet)
 
     def close(self) -> None:
         for subscriber in self._subscribers:
@@ -153,5 +154,3 @@ class NodeLinks:
             self._token.undeclare()
         if self._restarts is not None:
             self._restarts.undeclare()
-        for publisher in self._tx.values():
-            publisher.undeclare()

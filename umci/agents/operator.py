@@ -1,8 +1,9 @@
 """The operator agent: one RCP session per ROV, and the client keys.
 
-The sessions are self-clocked over the node stack on a multi-hop scenario
-(:class:`~umci.stack.poller.OperatorPoller`) and polled in turn on the fixed cycle of
-a one-link one (:class:`~umci.stack.cycle.OperatorCycle`), as in virtual time.
+The operator node (its sessions and their medium: self-clocked over the node stack
+on a multi-hop scenario, polled in turn on the fixed cycle of a one-link one) is the
+assembly's (:func:`umci.assembly.node.operator_node`), as in virtual time; this
+module is its adapter to Zenoh.
 
 Statuses go out on ``rov/<addr>/status`` (with the ROV's typical status interval and
 its bound from the plan, so that a client can judge a status's age), images on
@@ -42,8 +43,11 @@ import zenoh
 from umci import keys
 from umci.agents.commands import MAX_PAYLOAD_BYTES, CommandError, apply, parse_payload
 from umci.agents.image_worker import Image, ImageRenderer, largest_camera
-from umci.agents.node import NodeLinks
+from umci.agents.node import LinkTx, NodeLinks
+from umci.assembly.node import operator_node
+from umci.config import Scenario
 from umci.runtime import messages
+from umci.runtime.clock import RealTimeClock
 from umci.runtime.operator_feed import (
     LINK_WATCH_S,
     OperatorFeed,
@@ -52,18 +56,13 @@ from umci.runtime.operator_feed import (
 )
 from umci.runtime.untrusted import Handoff, Refusals
 from umci.stack.clock import Cancellable
-from umci.stack.cycle import OperatorCycle
 from umci.stack.operator_session import (
     ImageDelivered,
     ImageProgress,
     OperatorEvent,
-    OperatorParams,
-    OperatorSession,
     OrderUpdate,
 )
 from umci.stack.plan import Plan
-from umci.stack.poller import OperatorPoller
-from umci.stack.profile import Profile
 
 log = logging.getLogger(__name__)
 
@@ -71,46 +70,18 @@ log = logging.getLogger(__name__)
 class OperatorAgent:
     """The operator's sessions on its links, served to clients over Zenoh."""
 
-    def __init__(self, plan: Plan, profile: Profile, session: zenoh.Session, links: NodeLinks):
-        scenario = plan.scenario
+    def __init__(
+        self, scenario: Scenario, plan: Plan, session: zenoh.Session, clock: RealTimeClock
+    ):
+        """``scenario``: the swarm ``plan`` is of, for its ROVs' cameras."""
         self.swarm = scenario.swarm
         self.session = session
-        self.clock = clock = links.clock
+        self.clock = clock
         self.address = {rov.name: rov.address for rov in scenario.rovs}
         self.by_address = {rov.address: rov.name for rov in scenario.rovs}
-        self.poller: OperatorPoller | None = None
-        self.driver: OperatorPoller | OperatorCycle
-        if links.one_link is not None:
-            one_link, link = links.one_link, links.names[0]
-            params = one_link.operator_params()
-            self.sessions = {rov.name: OperatorSession(params) for rov in scenario.rovs}
-            cycle = OperatorCycle(
-                one_link,
-                clock,
-                self.sessions,
-                self.address,
-                lambda packet: links.transmit(link, packet),
-                self._events,
-            )
-            links.receive = lambda _link, packet: cycle.receive(packet)
-            self.driver = cycle
-        else:
-            assert links.stack is not None
-            self.sessions = {
-                rov.name: OperatorSession(
-                    OperatorParams(
-                        trunk_len=plan.trunk[rov.name],
-                        compact_sticks=profile.compact_sticks,
-                        accept_timeout_s=plan.accept_timeout_s(
-                            rov.name, OperatorParams().accept_timeout_s
-                        ),
-                    )
-                )
-                for rov in scenario.rovs
-            }
-            self.driver = self.poller = OperatorPoller(
-                plan, clock, links.stack, self.sessions, self._events
-            )
+        self.tx = LinkTx(scenario, scenario.operator.name, session)
+        self.node = operator_node(plan, clock, self.tx.transmit, self._events)
+        self.sessions = self.node.sessions
         #: Queries and images refused or failed, by kind (see the module).
         self.refused = Refusals(log)
         self.images = ImageRenderer(self._put_image, largest_camera(scenario), self.refused)
@@ -121,7 +92,14 @@ class OperatorAgent:
             node.name: [r.name for r in scenario.rovs if node.name in scenario.path_to(r.name)]
             for node in scenario.rovs
         }
-        links.restarted = self._restarted
+        self.links = NodeLinks(
+            scenario,
+            scenario.operator.name,
+            session,
+            clock,
+            self.node.medium,
+            restarted=self._restarted,
+        )
         #: The payloads of the client keys, and when each ROV was last heard.
         self.feed = OperatorFeed(
             self.swarm,
@@ -132,15 +110,19 @@ class OperatorAgent:
         self._watch: Cancellable | None = None
 
     def start(self) -> None:
-        self.driver.start()
+        """Poll the ROVs, then start the medium and say the node runs."""
+        self.node.start()
         self.feed.start(self.clock.now)
         self._watch = self.clock.after(LINK_WATCH_S, self._watch_links)
+        self.links.start()
 
     def close(self) -> None:
         if self._watch is not None:
             self._watch.cancel()
         self._queryable.undeclare()
         self.images.close()
+        self.links.close()
+        self.tx.close()
 
     def _restarted(self, node: str) -> None:
         """A node (re)started: what it held is gone, so poll its subtree at once rather
@@ -148,12 +130,13 @@ class OperatorAgent:
         below = self._below.get(node, [])
         if node in self.address:
             self._put(self.feed.event(node, "node_up", self.clock.now, node=node, cuts_off=below))
-        if self.poller is None:
+        poller = self.node.poller
+        if poller is None:
             return  # the fixed cycle polls every ROV every few cycles anyway
         if below:
             log.info("%s is up: polling %s now", node, ", ".join(below))
         for name in below:
-            self.poller.resend(name)
+            poller.resend(name)
 
     def _watch_links(self) -> None:
         """Say ``link_lost`` for each ROV not heard for longer than its bound."""

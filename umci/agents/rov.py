@@ -1,7 +1,9 @@
 """The ROV agent: its RCP session, vehicle and camera on the wall clock.
 
-The session, its events and the image pipeline are the virtual-time worlds'
-(:class:`~umci.assembly.rov_core.RovCore`), driven by the real clock. What flies is the
+The node (its :class:`~umci.assembly.rov_core.RovCore`: the session, its events and
+the image pipeline, on its medium) is the assembly's
+(:func:`umci.assembly.node.rov_node`), as in virtual time, driven by the real clock;
+this module is its adapter to Zenoh, MAVLink and the camera. What flies is the
 scenario's vehicle over MAVLink (:class:`~umci.agents.autopilot.Autopilot`: ArduSub,
 or ``umci vehicle-sim``, which publishes its own true pose for the channel
 service), or, with ``builtin_vehicle``, the simulator's model, whose pose the agent
@@ -11,32 +13,31 @@ fly on a simulated channel. The camera is the scenario's (simulated or OpenCV).
 Relays are ROVs too: their node stack forwards the others' frames, the agent only
 sees its own. On a one-link scenario the ROV answers on the link itself, with the
 session parameters of the operator's fixed cycle
-(:class:`~umci.stack.cycle.OneLink`), as in virtual time.
+(:class:`~umci.stack.cycle.OneLink`).
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import zenoh
 
 from umci import keys
-from umci.agents.autopilot import Autopilot, AutopilotParams
-from umci.agents.node import NodeLinks
+from umci.agents.autopilot import Autopilot
+from umci.agents.autopilot_params import AutopilotParams
+from umci.agents.node import LinkTx, NodeLinks
 from umci.agents.sequence import SequenceFile
-from umci.assembly.rov_core import SEABED_BELOW_START_M, RovCore
+from umci.assembly.node import rov_node
+from umci.assembly.rov_core import SEABED_BELOW_START_M
 from umci.camera import Camera, open_camera
 from umci.codecs import compiled, debt
-from umci.config import Node
+from umci.config import Node, Scenario
 from umci.runtime import messages
-from umci.stack.frame import OPERATOR_ADDRESS, Frame
+from umci.runtime.clock import RealTimeClock
 from umci.stack.plan import Plan
-from umci.stack.profile import Profile
-from umci.stack.recovery import Position, RecoveryParams
-from umci.stack.rov_session import RovParams
+from umci.stack.recovery import Position
 
 #: How often the true pose is published.
 POSE_INTERVAL_S = 0.5
@@ -73,11 +74,11 @@ class RovAgent:
 
     def __init__(
         self,
+        scenario: Scenario,
         plan: Plan,
-        profile: Profile,
         node: Node,
         session: zenoh.Session,
-        links: NodeLinks,
+        clock: RealTimeClock,
         *,
         seed: int = 1,
         builtin_vehicle: bool = False,
@@ -110,57 +111,29 @@ class RovAgent:
         #: Whether this agent tells the channel service where the ROV is.
         self.publishes_pose = vehicle is None or not vehicle.simulated
         self.sequence = (
-            None if state_dir is None else SequenceFile(state_dir, plan.scenario.swarm, node.name)
+            None if state_dir is None else SequenceFile(state_dir, plan.topology.swarm, node.name)
         )
-        self.clock = links.clock
-        self.links = links
+        self.clock = clock
         self.address = node.address
-        send: Callable[[list[bytes]], None]
-        if links.one_link is not None:
-            one_link, link = links.one_link, links.names[0]
-            params = one_link.rov_params()
-
-            def send(pdus: list[bytes]) -> None:
-                if pdus:
-                    links.transmit(link, b"".join(one_link.packet(pdus, self.address, 0)))
-
-            def receive(_link: str, packet: bytes) -> None:
-                frames, _ = one_link.split(packet, self.address)
-                if frames:
-                    self.rov.receive([f.payload for f in frames])
-
-            links.receive = receive
-        else:
-            stack = links.stack
-            assert stack is not None
-            params = RovParams(
-                trunk_len=plan.trunk[node.name],
-                report_recovery=profile.report_recovery,
-                status_first=profile.status_first,
-                recovery=RecoveryParams(timeout_s=plan.heartbeat_timeout_s(node.name)),
-            )
-
-            def send(pdus: list[bytes]) -> None:
-                for pdu in pdus:
-                    stack.send(Frame(pdu, self.address, OPERATOR_ADDRESS))
-
-            stack.deliver = lambda frame: self.rov.receive([frame.payload])
-        self.rov = RovCore(
-            self.clock,
+        self.tx = LinkTx(scenario, node.name, session)
+        self.node = rov_node(
+            plan,
             node,
-            params,
+            clock,
+            self.tx.transmit,
             seed=seed,
-            send=send,
             log=lambda _: None,
             camera=self.camera,
             pilot=self.autopilot,
             sequence=None if self.sequence is None else self.sequence.save,
         )
+        self.rov = self.node.core
+        self.links = NodeLinks(scenario, node.name, session, clock, self.node.medium)
         stored = None if self.sequence is None else self.sequence.load()
         if stored is not None:
             self.rov.resume(stored)
         self._pose = session.declare_publisher(
-            keys.nav_pose(plan.scenario.swarm, node.name), encoding=zenoh.Encoding(messages.MSGPACK)
+            keys.nav_pose(plan.topology.swarm, node.name), encoding=zenoh.Encoding(messages.MSGPACK)
         )
 
     def _load_coder(self, may_compile: bool) -> None:
@@ -168,10 +141,12 @@ class RovAgent:
         self.coder_ready.set()
 
     def start(self) -> None:
+        """Fly, then start the medium and say the node runs."""
         if self.autopilot is not None:
             self.autopilot.start()
         if self.publishes_pose:
             self._publish_pose()
+        self.links.start()
 
     def _publish_pose(self) -> None:
         vehicle = self.rov.vehicle
@@ -183,3 +158,5 @@ class RovAgent:
             self.autopilot.close()
         self.camera.close()
         self._pose.undeclare()
+        self.links.close()
+        self.tx.close()

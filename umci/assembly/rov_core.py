@@ -1,9 +1,9 @@
 """A ROV: its protocol session, vehicle and camera, on a clock (virtual or real).
 
-The same object serves the one-link world (:mod:`umci.simnet.world`), the
-multi-hop one (:mod:`umci.simnet.swarm`) and the real-time ROV agent
-(:mod:`umci.agents.rov`): they differ in how the PDUs it sends travel (the
-``send`` callback), how received PDUs reach it (:meth:`RovCore.receive`), and what
+The same object serves the virtual-time world (:mod:`umci.simnet.world`) and the
+real-time ROV agent (:mod:`umci.agents.rov`), both built by
+:func:`umci.assembly.node.rov_node`: they differ in how the PDUs it sends travel (the
+``send`` callback, its medium's), how received PDUs reach it (:meth:`RovCore.receive`), and what
 flies: the built-in model (:class:`ModelPilot`, stepped here) or, in real time,
 ArduSub or ``umci vehicle-sim`` over MAVLink (:class:`umci.agents.autopilot.Autopilot`).
 Both are a :class:`Pilot`: the session's events become the same calls.
@@ -128,11 +128,6 @@ Send = Callable[[list[bytes]], None]
 Log = Callable[[dict[str, Any]], None]
 
 
-def node_position(node: Node) -> Position:
-    """A node's configured position."""
-    return Position(node.pose.north_m, node.pose.east_m, node.pose.down_m)
-
-
 class RovCore:
     """One ROV: its session, vehicle and camera."""
 
@@ -167,7 +162,7 @@ class RovCore:
         self.model: Vehicle | None = None
         self.vehicle: Pilot
         if pilot is None:
-            self.model = Vehicle(node_position(node), node.pose.yaw_deg)
+            self.model = Vehicle(node.pose.position(), node.pose.yaw_deg)
             self.vehicle = ModelPilot(self.model)
         else:
             self.vehicle = pilot

@@ -109,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     import tempfile
     import time
 
-    from umci.runtime.swarm import Swarm, process_started
+    from umci.runtime.processes import process_started
+    from umci.runtime.swarm import Swarm
 
     command_started = process_started()
     if args.pack_processes is not None and (not args.pack or args.pack_processes < 1):

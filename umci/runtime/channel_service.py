@@ -1,7 +1,8 @@
 """``umci simnet``: the simulated media of a scenario, in real time, on Zenoh.
 
 Each link of the scenario is the virtual-time simulator's
-:class:`~umci.models.channel.Channel` (airtime, modem latency and jitter,
+:class:`~umci.models.channel.Channel`, built as the simulator builds it
+(:func:`umci.assembly.channels.link_channel`: airtime, modem latency and jitter,
 propagation, range, bit errors, collisions, half duplex, TX FIFO), driven by the
 wall clock (:class:`~umci.runtime.clock.RealTimeClock`) instead of the virtual one.
 What a node's simulated modem transmits arrives on
@@ -25,15 +26,17 @@ medium beyond one transmission nor grow the service with a flood.
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 from typing import Any
 
 import zenoh
 
 from umci import keys
+from umci.assembly.channels import link_channel, modem_models
 from umci.config import Scenario
 from umci.errors import DecodeError
-from umci.models.channel import Channel, link_rng
+from umci.models.channel import Channel
 from umci.runtime import messages
 from umci.runtime.clock import RealTimeClock
 from umci.runtime.untrusted import (
@@ -67,8 +70,8 @@ class ChannelService:
         self.session = session
         self.clock = RealTimeClock(loop)
         self.swarm = scenario.swarm
-        self.positions = {
-            n.name: Position(n.pose.north_m, n.pose.east_m, n.pose.down_m) for n in scenario.nodes
+        self.positions: dict[str, Position] = {
+            n.name: n.position for n in scenario.topology().nodes
         }
         #: Samples refused, by kind (see the module).
         self.refused = Refusals(log)
@@ -76,22 +79,18 @@ class ChannelService:
         self.channels: dict[str, Channel] = {}
         #: Per link, the largest packet a modem may put on its air.
         self.max_air: dict[str, int] = {}
-        for link in scenario.links:
-            model = scenario.modem_of(link.name)
-            self.max_air[link.name] = max_transmission_bytes(model) + DEVICE_HEADER_BYTES
-            if ber is not None:
-                model = model.model_copy(update={"ber": ber})
-            self.channels[link.name] = Channel(
-                link.name,
+        for name, model in modem_models(scenario, ber).items():
+            self.max_air[name] = (
+                max_transmission_bytes(scenario.modem_of(name)) + DEVICE_HEADER_BYTES
+            )
+            self.channels[name] = link_channel(
+                scenario,
+                name,
                 model,
-                list(link.nodes),
-                scheduler=self.clock,
-                rng=link_rng(seed, link.name, scenario),
+                clock=self.clock,
+                seed=seed,
                 position=self.positions.__getitem__,
-                deliver=lambda receiver, sender, packet, name=link.name: self._deliver(
-                    name, receiver, sender, packet
-                ),
-                terminator_bytes=model.terminator_bytes,
+                deliver=functools.partial(self._deliver, name),
                 trace=self._event if events else None,
             )
         self._events = session.declare_publisher(

@@ -9,9 +9,13 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from umci import config
+
+if TYPE_CHECKING:  # a node imports only the agent of its role
+    from umci.agents.operator import OperatorAgent
+    from umci.agents.rov import RovAgent
 
 #: What a frame spends between a node and the air in real time, each way, that the
 #: TDMA slots allow for: the Zenoh hops to the plugin (about 1 ms each, 2.2 ms at the
@@ -41,41 +45,40 @@ def serve_node(
 ) -> None:
     """Run the node ``name`` on ``session`` in this thread until ``stop`` is set: the body
     of ``umci node``, and of each node of a pack."""
-    from umci.agents.node import NodeLinks
+    from umci.runtime.clock import RealTimeClock
     from umci.stack.plan import Plan
     from umci.stack.profile import DEFAULT
 
     spec = scenario.node(name)
-    plan = Plan(scenario, DEFAULT, io_latency_s=IO_LATENCY_S)
+    plan = Plan(scenario.topology(), DEFAULT, io_latency_s=IO_LATENCY_S)
 
     async def serve(loop: asyncio.AbstractEventLoop, done: asyncio.Event) -> None:
-        links = NodeLinks(scenario, plan, spec.name, session, loop, DEFAULT)
-        agent: Any
+        clock = RealTimeClock(loop)
+        agent: OperatorAgent | RovAgent
         if spec.role.value == "operator":
             from umci.agents.operator import OperatorAgent
 
-            agent = OperatorAgent(plan, DEFAULT, session, links)
+            agent = OperatorAgent(scenario, plan, session, clock)
         else:
             from umci.agents.rov import RovAgent
 
             agent = RovAgent(
-                plan, DEFAULT, spec, session, links, seed=options.seed,
+                scenario, plan, spec, session, clock, seed=options.seed,
                 builtin_vehicle=options.builtin_vehicle, state_dir=options.state_dir,
                 compile_coder=options.compile_coder,
             )  # fmt: skip
         agent.start()
-        links.start()
-        if links.stack is None:
-            medium = f"the operator's fixed cycle on {links.names[0]}"
+        stack = agent.links.stack
+        if stack is None:
+            medium = f"the operator's fixed cycle on {agent.tx.names[0]}"
         else:
-            downlinks = ", ".join(links.stack.links) or "none"
-            medium = f"masters {downlinks}, upstream {links.stack.up or 'none'}"
+            downlinks = ", ".join(stack.links) or "none"
+            medium = f"masters {downlinks}, upstream {stack.up or 'none'}"
         announce(f"umci node: {spec.name} ({spec.role.value}), {medium}")
         try:
             await done.wait()
         finally:
             agent.close()
-            links.close()
 
     serve_on_loop(serve, stop)
 

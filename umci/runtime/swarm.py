@@ -33,22 +33,20 @@ TWINBOT ROV's first status). The terminal says so and counts the kernels done.
 The router starts first and alone: a swarm whose router cannot listen (the port of
 another swarm) stops with one line before any other child could join that other
 swarm under the same keys.
+
+Which children a scenario needs is :mod:`umci.runtime.children`; the warm-up child
+:mod:`umci.runtime.coder_warm_up`; the questions to the operating system (process
+groups, /proc, a free port) :mod:`umci.runtime.processes`. This module supervises
+and watches.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import errno
-import json
 import logging
 import os
-import queue
-import re
 import signal
-import socket
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -59,17 +57,27 @@ from typing import Any
 import zenoh
 
 from umci import keys
-from umci.config import Medium, Scenario
-from umci.console.address import TOKEN_ENV, ConsoleAddress
+from umci.config import Scenario
+from umci.console.address import ConsoleAddress
 from umci.errors import DecodeError, UmciError
 from umci.runtime import messages
+from umci.runtime.children import FIRST_BACKOFF_S, Child, swarm_children
+from umci.runtime.coder_warm_up import WARM_UP_NICE, CoderWarmUp
+from umci.runtime.processes import (
+    KEEPER,
+    check_endpoint_free,
+    cpu_seconds,
+    group_rss_mb,
+    in_group,
+    read_from,
+    shorten,
+)
 from umci.runtime.untrusted import Refusals
 from umci.runtime.zsession import open_session
-from umci.simnet.report import StatusTimes
+from umci.simnet.report import StatusTimes, rov_section
 
-#: A child that dies in its first minute is started again after 0.2 s, then 0.4,
-#: 0.8 ... up to 30 s; one that had run longer (a crash, not a crash loop) at once.
-FIRST_BACKOFF_S = 0.2
+#: A child that dies in its first minute is started again after FIRST_BACKOFF_S, then
+#: twice that ... up to this; one that had run longer (a crash, not a crash loop) at once.
 MAX_BACKOFF_S = 30.0
 #: A child that ran this long before dying starts its backoff afresh.
 HEALTHY_S = 60.0
@@ -87,47 +95,8 @@ RSS_SAMPLE_S = 1.0
 #: The largest status, image or state sample the swarm reads: an image (the largest,
 #: with its DEBT bytes and PNG) is tens of kilobytes; more is not one of the nodes'.
 MAX_SAMPLE_BYTES = 1 << 20
-#: The keeper (see the module's docstring): reads its standard input, the pipe from
-#: the supervisor, until it closes, then kills its own process group.
-KEEPER = ["/bin/sh", "-c", "read line; kill -s KILL 0"]
-#: Linux's prctl option that asks for a signal when the parent thread exits.
-PR_SET_PDEATHSIG = 1
-#: The child that compiles (or loads) DEBT's kernels, started before any node; it says
-#: what it does as JSON lines on stdout (:func:`umci.codecs.compiled.main`).
-WARM_UP = [sys.executable, "-m", "umci.codecs.warm_up"]
-#: How much lower the warm-up child's priority is than the nodes' (``nice``).
-WARM_UP_NICE = 10
-#: The console's niceness: a person's screen can wait a few milliseconds for a slot,
-#: the nodes' TDMA slots and replies cannot (its imports at start competed with theirs).
-CONSOLE_NICE = 5
-#: How often the terminal hears how far a cold compile is.
-PROGRESS_INTERVAL_S = 2.0
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Child:
-    """One supervised process."""
-
-    name: str
-    args: list[str]
-    log: Path
-    proc: subprocess.Popen[bytes] | None = None
-    started: float = 0.0
-    restarts: int = 0
-    backoff_s: float = FIRST_BACKOFF_S
-    due: float = 0.0
-    #: What it adds to this process's environment.
-    env: dict[str, str] = field(default_factory=dict)
-    #: How much lower its priority is than the swarm's.
-    nice: int = 0
-
-
-def _deal(names: list[str], hands: int) -> list[list[str]]:
-    """``names`` dealt in turn into at most ``hands`` groups of about the same size."""
-    hands = max(1, min(hands, len(names)))
-    return [names[i::hands] for i in range(hands)]
 
 
 @dataclass
@@ -168,95 +137,16 @@ class Swarm:
         self.scenario = scenario
         self.endpoint = endpoint
         self.log_dir = log_dir
-        umci = [sys.executable, "-m", "umci"]
-        common = ["--config", str(config_path), "--connect", endpoint]
-        self.children = [
-            Child("router", [*umci, "router", "--listen", endpoint], log_dir / "router.log")
-        ]
-        if record is not None:  # right after the router: it hears the others start
-            self.children.append(
-                Child(
-                    "recorder",
-                    [*umci, "record", *common, "-o", str(record.resolve())],
-                    log_dir / "recorder.log",
-                )
-            )
-        self.children.append(Child("simnet", [*umci, "simnet", *common], log_dir / "simnet.log"))
-        packed: dict[str, list[str]] = {"--link": [], "--vehicle": []}
-        for link in scenario.links:
-            device = _device(scenario, link.name) if emulated else "sim"
-            for node in link.nodes:
-                where = ["--node", node, "--link", link.name]
-                if device == "sim" and pack:
-                    packed["--link"].append(f"{link.name}/{node}")
-                    continue
-                if device != "sim":
-                    pty = log_dir / f"pty-{link.name}-{node}"
-                    self.children.append(
-                        Child(
-                            f"modem {link.name}/{node}",
-                            [*umci, "modem-emu", device, *common, *where, "--pty", str(pty)],
-                            log_dir / f"modem-{link.name}-{node}.log",
-                        )
-                    )
-                    where += ["--port", str(pty)]
-                self.children.append(
-                    Child(
-                        f"link {link.name}/{node}",
-                        [*umci, "link", device, *common, *where],
-                        log_dir / f"link-{link.name}-{node}.log",
-                    )
-                )
-        for rov in scenario.rovs:
-            if rov.vehicle is not None and rov.vehicle.simulated:
-                if pack:
-                    packed["--vehicle"].append(rov.name)
-                    continue
-                self.children.append(
-                    Child(
-                        f"vehicle {rov.name}",
-                        [*umci, "vehicle-sim", *common, "--name", rov.name],
-                        log_dir / f"vehicle-{rov.name}.log",
-                    )
-                )
-        for option, kind in (("--link", "links"), ("--vehicle", "vehicles")):
-            if packed[option]:
-                members = [arg for item in packed[option] for arg in (option, item)]
-                self.children.append(
-                    Child(kind, [*umci, "pack", *common, *members], log_dir / f"{kind}.log")
-                )
-        # A restarted ROV node resumes its order sequence from the state directory; the
-        # nodes never compile the image coder (the warm-up child does, see start).
-        state = ["--state-dir", str(log_dir / "state"), "--wait-for-coder"]
-        if pack:
-            for i, names in enumerate(_deal([n.name for n in scenario.nodes], pack), 1):
-                members = [arg for name in names for arg in ("--node", name)]
-                self.children.append(
-                    Child(
-                        f"nodes {i}",
-                        [*umci, "pack", *common, *members, *state],
-                        log_dir / f"nodes-{i}.log",
-                    )
-                )
-        else:
-            for node in scenario.nodes:
-                self.children.append(
-                    Child(
-                        f"node {node.name}",
-                        [*umci, "node", *common, "--name", node.name, *state],
-                        log_dir / f"node-{node.name}.log",
-                    )
-                )
-        if console is not None:
-            self.children.append(
-                Child(
-                    "console",
-                    [*umci, "console", *common, "--listen", console.listen],
-                    log_dir / "console.log",
-                    env={TOKEN_ENV: console.token} if console.token else {},
-                    nice=CONSOLE_NICE,
-                )
-            )
+        self.children = swarm_children(
+            scenario,
+            config_path,
+            endpoint,
+            log_dir,
+            emulated=emulated,
+            pack=pack,
+            console=console,
+            record=record,
+        )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
         self.plugins: dict[str, dict[str, Any]] = {}
         #: The plugins a state may come from: ``<link>/<node>`` of the scenario's links.
@@ -268,23 +158,28 @@ class Swarm:
         self._lock = threading.Lock()
         self._session: zenoh.Session | None = None
         self._keeper: subprocess.Popen[bytes] | None = None
-        #: The child warming DEBT's kernels up, while it runs, and what it says.
-        self._warming: subprocess.Popen[bytes] | None = None
-        self._warm_events: queue.Queue[dict[str, Any] | None] = queue.Queue()
-        self._warm_started = 0.0
+        #: The child warming DEBT's kernels up, and what it said.
+        self.warm_up = CoderWarmUp(log_dir)
         #: The process groups the children were started in (a new one if the keeper died).
         self._groups: list[int] = []
         self.command_started = time.monotonic() if command_started is None else command_started
         self.started = time.monotonic()
-        #: How long the kernels' warm-up took, and whether it compiled (a cold cache).
-        self.warm_up_s: float | None = None
-        self.compiled = False
         #: When the swarm stopped listening to the keys: the end of the report's run.
         self.stopped: float | None = None
         self.cpu_s = 0.0
         #: The peak of the children's total resident memory, sampled while supervising.
         self.children_rss_mb = 0.0
         self._rss_sampled = 0.0
+
+    @property
+    def warm_up_s(self) -> float | None:
+        """How long the kernels' warm-up took (None: not done)."""
+        return self.warm_up.seconds
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the warm-up compiled the kernels (a cold cache) rather than loaded them."""
+        return self.warm_up.compiled
 
     # --- processes ---------------------------------------------------------------------
 
@@ -302,93 +197,15 @@ class Swarm:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         check_endpoint_free(self.endpoint)
         router, *others = self.children
-        self._begin_warm_up()
+        self.warm_up.begin(in_group(self._group(), os.getpid(), nice=WARM_UP_NICE))
         self.started = time.monotonic()
         self._start_router(router)
-        threading.Thread(target=self._follow_warm_up, args=(say,), daemon=True).start()
+        threading.Thread(
+            target=self.warm_up.follow, args=(say, lambda: self.stopped is not None), daemon=True
+        ).start()
         for child in others:
             self._spawn(child)
         self.listen()
-
-    def _begin_warm_up(self) -> None:
-        """Start the child that compiles (or loads) DEBT's kernels; its log: compile.log."""
-        self.warm_up_s = None
-        with (self.log_dir / "compile.log").open("ab") as out:
-            self._warming = subprocess.Popen(
-                WARM_UP,
-                stdout=subprocess.PIPE,
-                stderr=out,
-                env={**os.environ, "PYTHONUNBUFFERED": "1"},
-                # The nodes run while it compiles: their slots come first.
-                preexec_fn=_in_group(self._group(), os.getpid(), nice=WARM_UP_NICE),
-            )
-        self._warm_started = time.monotonic()
-        self._warm_events = queue.Queue()
-        threading.Thread(
-            target=_read_events, args=(self._warming, self._warm_events), daemon=True
-        ).start()
-
-    def _follow_warm_up(self, say: Callable[[str], None]) -> None:
-        """Say what the warm-up child says until it ends, and how it went."""
-        self._watch_warm_up(say)
-        try:
-            self._warm_up_done(say)
-        except UmciError as exc:
-            if self.stopped is None:  # not killed by the swarm's own stop
-                say(f"{exc}: no node can send images")
-
-    def _watch_warm_up(self, say: Callable[[str], None]) -> None:
-        """Say what the warm-up child says (and how far a cold compile is) until it ends."""
-        path = self.log_dir / "compile.log"
-        # A cold compile's numba index files, when it began (wall clock), and how many
-        # of them were last said to be written.
-        indexes: list[str] | None = None
-        since, shown = 0.0, -1
-        while True:
-            try:
-                event = self._warm_events.get(timeout=PROGRESS_INTERVAL_S)
-            except queue.Empty:
-                event = {}
-            if event is None:
-                return
-            phase = event.get("phase")
-            if phase == "waiting":
-                say(f"waiting for another process compiling the image coder (see {path})")
-            elif phase == "compiling":
-                indexes, since, shown = event.get("indexes", []), event.get("since", 0), 0
-                say(
-                    f"compiling the image coder, first run only: ~{event.get('estimate_s')} s "
-                    f"({len(indexes)} kernels); the nodes run meanwhile and send "
-                    "images once it is done"
-                )
-            elif phase == "done":
-                self.compiled = bool(event.get("compiled"))
-            if indexes is not None and phase != "done":
-                done = _fresh(indexes, since)
-                if done != shown:
-                    shown = done
-                    elapsed = time.monotonic() - self._warm_started
-                    say(
-                        f"compiling the image coder: {done}/{len(indexes)} kernels, {elapsed:.0f} s"
-                    )
-
-    def _warm_up_done(self, say: Callable[[str], None]) -> None:
-        """The warm-up child has said all: reap it, say how it went, raise if it failed."""
-        proc = self._warming
-        if proc is None:
-            return
-        proc.wait()
-        self._warming = None
-        self.warm_up_s = time.monotonic() - self._warm_started
-        if proc.returncode != 0:
-            path = self.log_dir / "compile.log"
-            last = _read_from(path, 0).strip().splitlines()[-1:] or ["(nothing in its log)"]
-            raise UmciError(
-                f"the image coder did not compile (exit {proc.returncode}): "
-                f"{_shorten(last[0])}; see {path}"
-            )
-        if self.compiled:
-            say(f"image coder compiled in {self.warm_up_s:.0f} s; the nodes load it now")
 
     def listen(self) -> None:
         """Subscribe to the ROVs' statuses and images and the plugins' states (what the
@@ -413,7 +230,7 @@ class Swarm:
         assert router.proc is not None
         deadline = time.monotonic() + ROUTER_START_TIMEOUT_S
         while time.monotonic() < deadline:
-            said = _read_from(router.log, offset)
+            said = read_from(router.log, offset)
             if ROUTER_READY in said:
                 return
             if router.proc.poll() is not None:
@@ -421,7 +238,7 @@ class Swarm:
                 last = said.strip().splitlines()[-1:] or ["(nothing in its log)"]
                 raise UmciError(
                     f"the router exited ({router.proc.returncode}) instead of listening on "
-                    f"{self.endpoint}: {_shorten(last[0])}"
+                    f"{self.endpoint}: {shorten(last[0])}"
                 )
             time.sleep(0.05)
         self._kill_group()
@@ -440,7 +257,7 @@ class Swarm:
             env=env,
             # Only setpgid and prctl run between fork and exec (glibc's malloc is
             # fork-safe, so the Zenoh threads of this process cannot deadlock them).
-            preexec_fn=_in_group(self._group(), os.getpid(), nice=child.nice),
+            preexec_fn=in_group(self._group(), os.getpid(), nice=child.nice),
         )
         out.close()
         child.started = time.monotonic()
@@ -465,10 +282,10 @@ class Swarm:
         for group in self._groups:
             with contextlib.suppress(ProcessLookupError):  # every member is gone already
                 os.killpg(group, signal.SIGKILL)
-        for proc in [self._keeper, self._warming, *(c.proc for c in self.children)]:
+        for proc in [self._keeper, self.warm_up.proc, *(c.proc for c in self.children)]:
             if proc is not None:
                 proc.wait()
-        self._warming = None
+        self.warm_up.proc = None
         if self._keeper is not None and self._keeper.stdin is not None:
             self._keeper.stdin.close()
         self._keeper = None
@@ -624,23 +441,20 @@ class Swarm:
             rovs = {}
             for rov in self.scenario.rovs:
                 seen = self.rovs[rov.address]
-                rovs[rov.name] = {
-                    "hops": self.scenario.hops(rov.name),
-                    **seen.statuses.intervals(self.started, end),
-                    "image_goodput_bps": round(seen.image_bytes * 8 / traffic, 2),
-                    "images_delivered": seen.images,
-                    # Seconds from the user's command (compiling included) to the first.
-                    "first_status_s": (
-                        round(seen.statuses.first - self.command_started, 3)
-                        if seen.statuses.count
-                        else None
-                    ),
-                    "first_image_s": (
+                # Seconds from the user's command (compiling included) to the first.
+                rovs[rov.name] = rov_section(
+                    self.scenario.hops(rov.name),
+                    seen.statuses.intervals(self.started, end),
+                    seen.statuses.first - self.command_started if seen.statuses.count else None,
+                    seen.images,
+                    seen.image_bytes,
+                    traffic,
+                    first_image_s=(
                         None
                         if seen.first_image is None
                         else round(seen.first_image - self.command_started, 3)
                     ),
-                }
+                )
             plugins = dict(self.plugins)
         return {
             "scenario": self.scenario.swarm,
@@ -662,149 +476,3 @@ class Swarm:
             "codec_warm_up_s": None if self.warm_up_s is None else round(self.warm_up_s, 3),
             "codec_compiled": self.compiled,
         }
-
-
-def _read_events(proc: subprocess.Popen[bytes], events: queue.Queue[dict[str, Any] | None]) -> None:
-    """Put each JSON line of the warm-up child's stdout on ``events``, then None."""
-    assert proc.stdout is not None
-    with proc.stdout:
-        for line in proc.stdout:
-            with contextlib.suppress(ValueError):
-                event = json.loads(line)
-                if isinstance(event, dict):
-                    events.put(event)
-    events.put(None)
-
-
-def _fresh(indexes: list[str], since: float) -> int:
-    """How many of numba's index files were written since ``since`` (wall clock): the
-    kernels compiled so far (numba writes a kernel's index once it is compiled)."""
-    done = 0
-    for index in indexes:
-        with contextlib.suppress(OSError):
-            done += os.stat(index).st_mtime >= since
-    return done
-
-
-def process_started() -> float:
-    """When this process started, on the monotonic clock: what a user counts from
-    (the interpreter's start and the imports included). Linux's /proc gives it in
-    clock ticks since boot; elsewhere, now."""
-    try:
-        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
-        age = time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError, AttributeError):
-        return time.monotonic()
-    return time.monotonic() - max(0.0, age)
-
-
-def _device(scenario: Scenario, link: str) -> str:
-    """The plugin that drives a link's emulated modems: RF is an S100, acoustic an S2CR;
-    optical links (no serial modem of their own here) stay simulated."""
-    medium = scenario.modem_of(link).medium
-    return {Medium.RF: "s100", Medium.ACOUSTIC: "s2cr"}.get(medium, "sim")
-
-
-def _in_group(group: int, supervisor: int, nice: int = 0) -> Callable[[], None]:
-    """What a child runs before its program: join ``group``, and on Linux ask to be
-    killed when the supervisor goes; ``nice``: lower its priority by that much.
-
-    The signal comes when the thread that started the child exits: the swarm starts
-    and restarts its children from its main thread only. A supervisor that died
-    before the request (a child's parent is then no longer ``supervisor``) means the
-    child kills itself at once.
-    """
-    prctl = _prctl()
-
-    def setup() -> None:
-        os.setpgid(0, group)
-        if nice:
-            os.nice(nice)
-        if prctl is not None:
-            prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-            if os.getppid() != supervisor:
-                os.kill(os.getpid(), signal.SIGKILL)
-
-    return setup
-
-
-def _prctl() -> Callable[[int, int], int] | None:
-    """libc's prctl on Linux, looked up before a fork (None elsewhere)."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        function: Callable[[int, int], int] = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-    return function
-
-
-#: A Zenoh TCP or UDP endpoint, ``tcp/HOST:PORT`` (an IPv6 host in brackets).
-_ENDPOINT = re.compile(r"^(?P<proto>tcp|udp)/\[?(?P<host>[^\]]*?)\]?:(?P<port>\d{1,5})$")
-
-
-def check_endpoint_free(endpoint: str) -> None:
-    """Raise :class:`UmciError` if nothing can listen on ``endpoint`` (someone does).
-
-    Binds a socket there for a moment, as a listener would (address reuse on, so the
-    connections a previous run left in TIME_WAIT do not count). Endpoints of other
-    kinds are left to the router, whose early exit :meth:`Swarm.start` reports.
-    """
-    match = _ENDPOINT.match(endpoint.split("#", 1)[0])
-    if match is None:
-        return
-    kind = socket.SOCK_STREAM if match["proto"] == "tcp" else socket.SOCK_DGRAM
-    try:
-        family, _, _, _, address = socket.getaddrinfo(match["host"], int(match["port"]), type=kind)[
-            0
-        ]
-        with socket.socket(family, kind) as probe:
-            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            probe.bind(address)
-    except OSError as exc:
-        if exc.errno == errno.EADDRINUSE:
-            raise UmciError(
-                f"cannot start the router: {endpoint} is in use (another swarm or router "
-                f"listens there); stop it or choose another --listen"
-            ) from None
-        raise UmciError(f"cannot start the router on {endpoint}: {exc.strerror or exc}") from None
-
-
-def _read_from(path: Path, offset: int) -> str:
-    try:
-        with path.open("rb") as log:
-            log.seek(offset)
-            return log.read().decode("utf-8", errors="replace")
-    except OSError:
-        return ""
-
-
-def _shorten(line: str, limit: int = 300) -> str:
-    return line if len(line) <= limit else line[: limit - 3] + "..."
-
-
-def group_rss_mb(groups: list[int]) -> float:
-    """Resident memory of every process in the process ``groups`` (Linux /proc; 0
-    elsewhere): the children and whatever they started (the operator's image worker)."""
-    wanted = set(groups)
-    page = os.sysconf("SC_PAGE_SIZE")
-    total = 0
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            group = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[2])
-            if group in wanted:
-                total += int((entry / "statm").read_text().split()[1]) * page
-        except (OSError, IndexError, ValueError):
-            continue  # gone meanwhile, or not ours to read
-    return total / 2**20
-
-
-def cpu_seconds(pid: int) -> float:
-    """User and system CPU seconds of a running process (Linux /proc; 0 elsewhere)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0.0
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")

@@ -51,7 +51,6 @@ if TYPE_CHECKING:
 
     from umci.assembly.rov_core import RovCore
 
-Collect = Callable[[str, list[OperatorEvent]], None]
 """``collect(rov, events)``: what the operator's session with a ROV reported."""
 #: How often a vehicle's pose is recorded: as often as the ROV agent publishes a
 #: simulated vehicle's (``umci.agents.rov.POSE_INTERVAL_S``).
@@ -250,15 +249,6 @@ class SimRecording:
             self._put(key, messages.pack(event))
 
         return trace
-
-    def tee(self, first: Collect) -> Collect:
-        """A callback for the operator sessions' events: ``first``, then :meth:`operator`."""
-
-        def both(name: str, events: list[OperatorEvent]) -> None:
-            first(name, events)
-            self.operator(name, events)
-
-        return both
 
     def close(self) -> None:
         """Take the tokens down and finish the file."""

@@ -1,8 +1,9 @@
 """What a run counts on the operator's side, and the report's sections built from it.
 
-Both worlds (one link, :mod:`umci.simnet.world`; multi-hop, :mod:`umci.simnet.swarm`)
-feed the operator sessions' events here and build the same report sections, so
-the JSON schema is one. ``umci report`` (:mod:`umci.report`) builds the same
+The world (:mod:`umci.simnet.world`, one link or many) feeds the operator sessions'
+events here and builds the report's sections from them, and ``umci swarm``
+(:mod:`umci.runtime.swarm`) its ``rovs`` with :func:`rov_section`, so the JSON schema
+is one. ``umci report`` (:mod:`umci.report`) builds the same
 sections from a record with the same functions (:func:`links_section`,
 :meth:`RovRecord.order_changed`, :func:`image_figures`, :func:`order_figures`,
 :func:`status_intervals`), so that a simulated run's record gives the simulator's
@@ -178,6 +179,30 @@ class StatusTimes:
         }
 
 
+def rov_section(
+    hops: int,
+    statuses: Mapping[str, float],
+    first_status_s: float | None,
+    images: int,
+    image_bytes: int,
+    duration: float,
+    **more: object,
+) -> dict[str, Any]:
+    """One ROV's entry in the report's ``rovs``, the same in ``umci sim`` (multi-hop) and
+    ``umci swarm``: its hops, its status figures (:meth:`StatusTimes.intervals`), when
+    its first status came (None: never), and its images' goodput over ``duration``.
+    ``more``: what only one runtime knows (the simulator's bounds and command delay,
+    the real-time first image), after the first status."""
+    return {
+        "hops": hops,
+        **statuses,
+        "first_status_s": None if first_status_s is None else round(first_status_s, 3),
+        **more,
+        "image_goodput_bps": round(image_bytes * 8 / duration, 2),
+        "images_delivered": images,
+    }
+
+
 def status_intervals(times: Sequence[float], start: float, end: float) -> dict[str, float]:
     """A ROV's status figures from its status times, the same in both runtimes
     (:meth:`StatusTimes.intervals`)."""
@@ -223,7 +248,7 @@ def links_section(
     directions to and from each link's master (two slaves overhearing each other carry
     nothing), each with its link, the link's utilisation and its collisions.
     """
-    if is_one_link(scenario):
+    if is_one_link(scenario.topology()):
         return {
             key: direction_report(direction, duration)
             for medium in media.values()

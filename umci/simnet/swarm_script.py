@@ -17,12 +17,13 @@ so a relay that had also left its children's range would leave them cut off.)
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
-from umci.assembly.rov_core import node_position
 from umci.errors import ConfigError
+from umci.simnet.stage import Stage, discarding
+from umci.stack.operator_session import OperatorSession
 from umci.stack.orders import (
     DEFAULT_IMAGE_BYTES,
     GoTo,
@@ -31,9 +32,6 @@ from umci.stack.orders import (
     Move,
     NavMode,
 )
-
-if TYPE_CHECKING:
-    from umci.simnet.swarm import SwarmWorld
 
 PERIOD_S = 300.0
 #: The second intervention vehicle's place relative to the first's, in metres (N, E, D).
@@ -49,10 +47,10 @@ DRIVE_OUT_MPS = 0.3
 class SwarmScript:
     """Schedules the operator's orders for every ROV of a multi-hop world."""
 
-    def __init__(self, world: SwarmWorld):
-        self.world = world
-        scenario = world.scenario
-        self.pair = _intervention_pair(world)
+    def __init__(self, stage: Stage):
+        self.stage = stage
+        scenario = stage.scenario
+        self.pair = _intervention_pair(stage)
         # The inspection vehicle: a relay below another ROV, outside the pair.
         self.inspector = next(
             (
@@ -64,12 +62,12 @@ class SwarmScript:
         )
 
     def _parent_is_rov(self, name: str) -> bool:
-        parent = self.world.scenario.parent(name)
-        return parent is not None and parent[0] != self.world.scenario.operator.name
+        parent = self.stage.scenario.parent(name)
+        return parent is not None and parent[0] != self.stage.scenario.operator.name
 
     def start(self) -> None:
-        world, scenario = self.world, self.world.scenario
-        script = world.options.script
+        stage, scenario = self.stage, self.stage.scenario
+        script = stage.script
         if script not in ("mission", "relay-loss"):
             raise ConfigError(
                 f"script {script!r} is for one link; a multi-hop scenario runs "
@@ -78,23 +76,23 @@ class SwarmScript:
         if script == "relay-loss" and self.inspector is None:
             raise ConfigError(f"{scenario.swarm} has no relay below another ROV to lose")
         for k, rov in enumerate(scenario.rovs):
-            session = world.sessions[rov.name]
+            session = stage.sessions[rov.name]
             session.set_move(HOLD)
-            self._at(1 + k, lambda s=session: s.submit(_settings(), self._now()))
-        for start in range(0, int(world.options.duration_s) + 1, int(PERIOD_S)):
+            self._at(1 + k, functools.partial(self._settings, session))
+        for start in range(0, int(stage.duration_s) + 1, int(PERIOD_S)):
             self._period(float(start))
 
     def _period(self, start: float) -> None:
         if self.pair:
-            home = node_position(self.world.scenario.node(self.pair[0]))
+            home = self.stage.scenario.node(self.pair[0]).pose.position()
             for k, (dn, de, dd) in enumerate(PIPE_LEGS):
                 target = (home.north_m + dn, home.east_m + de, home.down_m + dd)
-                self._at(start + 20 + 60 * k, lambda t=target: self._formation(t))
+                self._at(start + 20 + 60 * k, functools.partial(self._formation, target))
         if self.inspector is not None:
-            session = self.world.sessions[self.inspector.name]
+            session = self.stage.sessions[self.inspector.name]
             heading = self._heading_to_pair()
             self._at(start + 10, lambda: session.submit(KeepOrientation(heading), self._now()))
-            if self.world.options.script == "relay-loss":
+            if self.stage.script == "relay-loss":
                 self._at(start + 200, self._drive_out)
                 self._at(start + 200 + DRIVE_OUT_S, lambda: session.set_move(HOLD))
 
@@ -103,48 +101,45 @@ class SwarmScript:
         now = self._now()
         for name, offset in zip(self.pair, ((0.0, 0.0, 0.0), FORMATION_OFFSET), strict=True):
             north, east, down = (t + o for t, o in zip(target, offset, strict=True))
-            self.world.sessions[name].submit(GoTo(north, east, down, 0), now)
+            self.stage.sessions[name].submit(GoTo(north, east, down, 0), now)
 
     def _drive_out(self) -> None:
         """Sticks that take the relay toward its first child, from where the operator last
         saw both: its parent falls out of range behind it, its child stays near."""
         assert self.inspector is not None
-        scenario, sessions = self.world.scenario, self.world.sessions
+        scenario, sessions = self.stage.scenario, self.stage.sessions
         child = next(n for n in scenario.children(self.inspector.name))
         me, them = sessions[self.inspector.name].status, sessions[child].status
         if me is None or them is None:
             return
         bearing = math.atan2(them.y_m - me.y_m, them.x_m - me.x_m) - math.radians(me.heading_deg)
-        model = self.world.rovs[self.inspector.name].model
-        assert model is not None  # virtual time flies the built-in model
-        limits = model.params
+        limits = self.stage.vehicle_limits(self.inspector.name)
         x = round(127 * DRIVE_OUT_MPS * math.cos(bearing) / limits.max_surge_mps)
         y = round(127 * DRIVE_OUT_MPS * math.sin(bearing) / limits.max_sway_mps)
         sessions[self.inspector.name].set_move(Move(x=x, y=y, mode=NavMode.STABILIZE))
 
     def _heading_to_pair(self) -> int:
         assert self.inspector is not None
-        me = node_position(self.inspector)
+        me = self.inspector.pose.position()
         if not self.pair:
             return 0
-        them = node_position(self.world.scenario.node(self.pair[0]))
+        them = self.stage.scenario.node(self.pair[0]).pose.position()
         bearing = math.degrees(math.atan2(them.east_m - me.east_m, them.north_m - me.north_m))
         return round(bearing) % 360
 
-    def _at(self, offset: float, action: Callable[[], None]) -> None:
-        self.world.scheduler.at(offset, action)
+    def _at(self, offset: float, action: Callable[[], object]) -> None:
+        self.stage.clock.at(offset, discarding(action))
 
     def _now(self) -> float:
-        return self.world.scheduler.now
+        return self.stage.clock.now
+
+    def _settings(self, session: OperatorSession) -> None:
+        session.submit(ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES), self._now())
 
 
-def _settings() -> ImageSettings:
-    return ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
-
-
-def _intervention_pair(world: SwarmWorld) -> tuple[str, ...]:
+def _intervention_pair(stage: Stage) -> tuple[str, ...]:
     """The two ROVs joined by an optical link (TWINBOT's iv1 and iv2), if any."""
-    scenario = world.scenario
+    scenario = stage.scenario
     for link in scenario.links:
         if scenario.modem_of(link.name).medium.value == "optical" and len(link.nodes) == 2:
             master = link.master

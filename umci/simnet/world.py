@@ -1,47 +1,52 @@
 """A scenario run in virtual time: the operator, its ROVs, their links, vehicles and cameras.
 
-The nodes are the protocol core's sessions (:mod:`umci.stack.operator_session`,
-:mod:`umci.stack.rov_session`) driven by the scheduler's clock; frames cross
+The nodes are the ones both runtimes build (:mod:`umci.assembly`): the protocol
+core's sessions (:mod:`umci.stack.operator_session`, :mod:`umci.stack.rov_session`)
+on their medium (the operator's fixed cycle on one link, the multi-hop TDMA on
+many), driven by the scheduler's clock; frames cross
 :class:`umci.models.channel.Channel`; each ROV has a :class:`Vehicle` that its
 orders move and a :class:`SeabedCamera` whose views DEBT encodes with the current
-image settings. The operator follows a script (:class:`OperatorScript`): sticks
-over time, image settings, GoTo orders, a cancel, and a drive out of range that
-exercises link-loss recovery.
-
-For now the world has one link, the operator's, with every ROV on it (the MERBOTS
-experiment); relays and several hops come with the multi-robot issue.
+image settings. The operator follows a script: on one link
+(:mod:`umci.simnet.link_script`) sticks over time, image settings, GoTo orders, a
+cancel, and a drive out of range that exercises link-loss recovery; on many
+(:mod:`umci.simnet.swarm_script`) the TWINBOT mission.
 """
 
 from __future__ import annotations
 
-import math
+import functools
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from umci.assembly.rov_core import RovCore, node_position
-from umci.config import ModemModel, Node, Scenario
+from umci.assembly.channels import link_channel, modem_models
+from umci.assembly.medium import Medium, Transmit
+from umci.assembly.node import operator_node, rov_node
+from umci.assembly.params import fixed_cycle, operator_link
+from umci.assembly.rov_core import RovCore
+from umci.config import Scenario
 from umci.errors import ConfigError
-from umci.models.channel import Channel, link_rng
+from umci.models.channel import Deliver, mean_std
+from umci.models.vehicle import VehicleParams
 from umci.simnet import SCRIPTS
-from umci.simnet.report import Recorder, links_section, run_header
+from umci.simnet.link_script import OperatorScript
+from umci.simnet.report import (
+    Recorder,
+    links_section,
+    rov_section,
+    run_header,
+    status_intervals,
+)
 from umci.simnet.scheduler import Scheduler
-from umci.stack.cycle import OneLink, OperatorCycle, is_one_link
-from umci.stack.frame import OPERATOR_ADDRESS, Framing
-from umci.stack.operator_session import (
-    OperatorSession,
-    Ticket,
-)
-from umci.stack.orders import (
-    DEFAULT_IMAGE_BYTES,
-    GoTo,
-    ImageSettings,
-    KeepOrientation,
-    Move,
-    NavMode,
-)
+from umci.simnet.swarm_script import SwarmScript
+from umci.stack.clock import Clock
+from umci.stack.cycle import is_one_link
+from umci.stack.frame import Framing
+from umci.stack.node import NodeStack
+from umci.stack.operator_session import OperatorEvent, OperatorSession
 from umci.stack.plan import Plan
 from umci.stack.profile import PROFILES, Profile
 from umci.stack.recovery import Position
@@ -50,8 +55,6 @@ if TYPE_CHECKING:  # a run with no record loads no writer
     from umci.simnet.recording import SimRecording
 
 Trace = Callable[[dict[str, Any]], None]
-#: The bulk script's images: the largest an image may be (64 trunks).
-BULK_IMAGE_BYTES = 65535
 
 
 @dataclass(frozen=True)
@@ -66,7 +69,8 @@ class SimOptions:
     trace: Trace | None = None
     #: ``mission``: the full operator script; ``teleop``: sticks and images only (no
     #: orders, nobody leaves the link's range); ``paper``: images and an order in
-    #: every PDU, the conditions of the paper's Table 4 (see OperatorScript);
+    #: every PDU, the conditions of the paper's Table 4 (see
+    #: :class:`~umci.simnet.link_script.OperatorScript`);
     #: ``bulk``: the largest images in bulk-image mode, the channel given to images.
     script: str = "mission"
     #: Write the run's record here (:mod:`umci.simnet.recording`; None: no record).
@@ -78,240 +82,185 @@ class SimOptions:
                 "ber": self.ber, "duration_s": self.duration_s}  # fmt: skip
 
 
-def _sim_rov(world: World, node: Node) -> RovCore:
-    """A ROV whose PDUs go straight onto the world's one link."""
-
-    def send(pdus: list[bytes]) -> None:
-        if pdus:
-            world.channel.send(node.name, *world.link.packet(pdus, node.address, OPERATOR_ADDRESS))
-
-    return RovCore(
-        world.scheduler,
-        node,
-        world.link.rov_params(),
-        seed=world.options.seed,
-        send=send,
-        log=world.log,
-    )
-
-
-class OperatorScript:
-    """What the simulated operator does with each ROV, by time.
-
-    Sticks sway on a slow sinusoid; image settings change twice (the second change
-    cancels the image in flight); a GoTo a few metres away and back; a heading hold;
-    a GoTo cancelled half way; and a drive straight out of range that the ROV's
-    recovery must undo. Each step is repeated every ``period_s``.
-
-    The ``paper`` script is the operator of the paper's Table 4, as far as the table
-    tells (docs/simulator.md, "The paper script"): every operator PDU carries a
-    10-byte order, the 16-byte frames the table's operator throughput counts.
-    Image settings go back to back (the ones in force: new ones would cancel the
-    image in flight), and every ``paper_goto_s`` a GoTo to the ROV's station. The
-    ROV says it is busy until it is there, so the next PDU carries NoOrder, a
-    shorter frame: rare enough to leave the operator's delay jitter as the table has it.
-    """
-
-    period_s = 300.0
-    paper_goto_s = 300.0
-    #: Orders the paper script keeps submitted: the one in flight and the next ones,
-    #: so that the PDU after an order's last one carries the next.
-    paper_orders_ahead = 3
-
-    def __init__(self, world: World):
-        self.world = world
-
-    def start(self, rov: Node, session: OperatorSession) -> None:
-        home = node_position(rov)
-        t0 = self.world.scheduler.now
-
-        def at(offset: float, action: Callable[[], None]) -> None:
-            self.world.scheduler.at(t0 + offset, action)
-
-        def now() -> float:
-            return self.world.scheduler.now
-
-        self._sticks(session, t0)
-        if self.world.options.script == "teleop":
-            at(1, lambda: session.submit(ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES), now()))
-            return
-        if self.world.options.script == "bulk":
-            at(1, lambda: session.submit(ImageSettings(size_bytes=BULK_IMAGE_BYTES), now()))
-            at(1, lambda: session.set_bulk(True))
-            return
-        if self.world.options.script == "paper":
-            self._orders_in_every_pdu(session, home)
-            return
-        period = self.period_s
-        for start in _repeat(period, self.world.options.duration_s):
-            at(start + 5, lambda: session.submit(ImageSettings(size_bytes=398), now()))
-            at(
-                start + 30,
-                lambda: session.submit(GoTo(home.north_m + 2, home.east_m, home.down_m, 0), now()),
-            )
-            at(
-                start + 70,
-                lambda: session.submit(GoTo(home.north_m, home.east_m, home.down_m, 0), now()),
-            )
-            at(start + 110, lambda: session.submit(KeepOrientation(90), now()))
-            at(
-                start + 130,
-                lambda: session.submit(ImageSettings((100, 60, 220, 180), 3, True, 798), now()),
-            )
-            at(start + 150, lambda: self._goto_and_cancel(session, home))
-            at(start + 200, lambda: session.set_move(Move(x=127, mode=NavMode.STABILIZE)))
-            at(start + 212, lambda: session.set_move(Move(mode=NavMode.STABILIZE)))
-            at(
-                start + 260,
-                lambda: session.submit(GoTo(home.north_m, home.east_m, home.down_m, 0), now()),
-            )
-        self._sticks(session, t0)
-
-    def _orders_in_every_pdu(self, session: OperatorSession, home: Position) -> None:
-        """The paper script: once a cycle, keep ``paper_orders_ahead`` orders submitted,
-        each an image-settings order unless a GoTo to the station is due."""
-        scheduler, cycle_s = self.world.scheduler, self.world.link.cycle_s
-        t0 = scheduler.now
-        waiting: list[Ticket] = []
-        gotos = 0
-
-        def top_up() -> None:
-            nonlocal gotos
-            now = scheduler.now
-            waiting[:] = [ticket for ticket in waiting if not ticket.state.final]
-            while len(waiting) < self.paper_orders_ahead:
-                order: GoTo | ImageSettings = ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES)
-                if (now - t0) // self.paper_goto_s > gotos:
-                    order, gotos = GoTo(home.north_m, home.east_m, home.down_m, 0), gotos + 1
-                waiting.append(session.submit(order, now))
-            scheduler.after(cycle_s, top_up)
-
-        top_up()
-
-    def _goto_and_cancel(self, session: OperatorSession, home: Position) -> None:
-        now = self.world.scheduler.now
-        ticket = session.submit(GoTo(home.north_m + 4, home.east_m + 2, home.down_m, 0), now)
-        self.world.scheduler.after(4.0, lambda: session.cancel(ticket.id, self.world.scheduler.now))
-
-    def _sticks(self, session: OperatorSession, t0: float) -> None:
-        """Sway back and forth (a cosine, so the ROV swings about where it started)."""
-        t = self.world.scheduler.now - t0
-        driving_out = self.world.options.script == "mission" and 200 <= t % self.period_s < 212
-        if not driving_out:
-            sway = round(40 * math.cos(2 * math.pi * t / 60))
-            session.set_move(Move(y=sway, mode=NavMode.STABILIZE))
-        self.world.scheduler.after(1.0, lambda: self._sticks(session, t0))
-
-
-def _repeat(period: float, duration: float) -> list[float]:
-    return [k * period for k in range(int(duration // period) + 1)]
-
-
 class World:
-    """Everything of one run."""
+    """Everything of one run: the scenario's nodes on their channels, and a script.
+
+    The nodes are built by :mod:`umci.assembly` on the virtual clock, as the
+    real-time agents build theirs on the wall clock; whether the operator runs the
+    fixed cycle of one link or the multi-hop TDMA is their medium's business. The
+    script (:class:`~umci.simnet.link_script.OperatorScript` on one link,
+    :class:`~umci.simnet.swarm_script.SwarmScript` on many) sees this world as a
+    :class:`~umci.simnet.stage.Stage`.
+    """
 
     def __init__(self, scenario: Scenario, options: SimOptions):
         if options.profile not in PROFILES:
             raise ConfigError(f"unknown profile {options.profile!r}: {', '.join(PROFILES)}")
         if options.script not in SCRIPTS:
             raise ConfigError(f"unknown script {options.script!r}: {', '.join(SCRIPTS)}")
-        if options.script == "relay-loss":
-            raise ConfigError(
-                f"{scenario.swarm} has no relay: relay-loss is for multi-hop scenarios"
-            )
+        self.profile: Profile = PROFILES[options.profile]
+        topology = scenario.topology()
+        one_link = is_one_link(topology)
+        _check(scenario, self.profile, options, one_link)
         self.scenario = scenario
         self.options = options
-        self.profile: Profile = PROFILES[options.profile]
         self.scheduler = Scheduler()
-        operator = scenario.operator
-        if not is_one_link(scenario):
-            raise ConfigError(
-                f"{scenario.swarm}: relays and several hops run in the multi-hop world "
-                "(umci.simnet.swarm); this one runs one link"
+        models = modem_models(scenario, options.ber)
+        if one_link:  # the operator's link is the world: a ROV-to-ROV link carries nothing
+            link = operator_link(topology)
+            models = {link: models[link]}
+        self.plan = Plan(
+            topology,
+            self.profile,
+            {name: model.link_model() for name, model in models.items()},
+        )
+        #: The operator's fixed cycle on one link (None: the multi-hop TDMA).
+        self.fixed_cycle = fixed_cycle(self.plan)
+        self.channels = {
+            name: link_channel(
+                scenario,
+                name,
+                model,
+                clock=self.scheduler,
+                seed=options.seed,
+                position=self.position,
+                deliver=self._receiver(name),
+                trace=options.trace,
             )
-        link = scenario.links_of(operator.name)[0]
-        model = scenario.modem_of(link.name)
-        if options.ber is not None:
-            model = model.model_copy(update={"ber": options.ber})
-        if self.profile.framing is Framing.PAPER and len(scenario.rovs) != 1:
-            raise ConfigError("the paper profile's frames carry no address: one ROV only")
-        self.rovs: dict[str, RovCore] = {}
-        self.channel = Channel(
-            link.name,
-            model,
-            list(link.nodes),
-            scheduler=self.scheduler,
-            rng=link_rng(options.seed, link.name, scenario),
-            position=self._where,
-            deliver=self._deliver,
-            terminator_bytes=model.terminator_bytes,
-            trace=options.trace,
-        )
-        self.link = OneLink(self.profile, model)
-        self.repaired = 0
-        self.operator_name = operator.name
-        self.operator_position = node_position(operator)
-        params = self.link.operator_params()
-        self.sessions = {rov.name: OperatorSession(params) for rov in scenario.rovs}
-        for node in scenario.rovs:
-            self.rovs[node.name] = _sim_rov(self, node)
-        self.recorder = Recorder(self.rovs, self.log)
-        self.recording = self._recording(model)
-        script = OperatorScript(self)
-        for node in scenario.rovs:
-            script.start(node, self.sessions[node.name])
-        self.cycle = OperatorCycle(
-            self.link,
+            for name, model in models.items()
+        }
+        #: Each PDU the operator's stack took, per ROV, until the ROV hears it.
+        self._sent: dict[str, deque[tuple[bytes, float]]] = {r.name: deque() for r in scenario.rovs}
+        self.command_delays: dict[str, list[float]] = {r.name: [] for r in scenario.rovs}
+        self.operator = operator_node(
+            self.plan,
             self.scheduler,
-            self.sessions,
-            {rov.name: rov.address for rov in scenario.rovs},
-            lambda frame: self.channel.send(self.operator_name, frame),
-            self.recorder.collect
-            if self.recording is None
-            else self.recording.tee(self.recorder.collect),
+            self._transmitter(scenario.operator.name),
+            self._collect,
+            sent=lambda name, pdu: self._sent[name].append((pdu, self.scheduler.now)),
         )
-        self.cycle.start()
+        self._media: dict[str, Medium] = {scenario.operator.name: self.operator.medium}
+        self.rovs: dict[str, RovCore] = {}
+        for rov in scenario.rovs:
+            node = rov_node(
+                self.plan,
+                rov,
+                self.scheduler,
+                self._transmitter(rov.name),
+                seed=options.seed,
+                log=self.log,
+                heard=functools.partial(self._command_delay, rov.name),
+            )
+            self.rovs[rov.name] = node.core
+            self._media[rov.name] = node.medium
+        #: Where the nodes that do not move are (the channel asks for every frame).
+        self._fixed = {n.name: n.pose.position() for n in scenario.nodes if n.name not in self.rovs}
+        self.recorder = Recorder(self.rovs, self.log)
+        self.recording = self._recording()
+        (OperatorScript(self) if one_link else SwarmScript(self)).start()
+        self.operator.start()
+        for spec in scenario.nodes:
+            self._media[spec.name].start()
 
-    def _recording(self, model: ModemModel) -> SimRecording | None:
-        """The run's record, if asked for, with the status figures the operator agent
-        would publish (:class:`~umci.stack.plan.Plan`'s, as on every scenario)."""
+    # --- construction ----------------------------------------------------------------
+
+    def _recording(self) -> SimRecording | None:
+        """The run's record, if asked for (:mod:`umci.simnet.recording`), with the status
+        figures the operator agent would publish (:class:`~umci.stack.plan.Plan`'s)."""
         if self.options.record is None:
             return None
         from umci.simnet.recording import SimRecording
 
-        plan = Plan(self.scenario, self.profile, {self.channel.name: model})
         names = [rov.name for rov in self.scenario.rovs]
         recording = SimRecording(
             self.options.record,
             self.scenario,
             self.scheduler,
             self.rovs,
-            typical_s={n: plan.typical_interval_s(n) for n in names},
-            bound_s={n: plan.status_bound_s(n) for n in names},
+            typical_s={n: self.plan.typical_interval_s(n) for n in names},
+            bound_s={n: self.plan.status_bound_s(n) for n in names},
             run=self.options.run_metadata(),
         )
-        self.channel.trace = recording.channel_trace(self.options.trace)
+        for channel in self.channels.values():
+            channel.trace = recording.channel_trace(self.options.trace)
         return recording
+
+    def _receiver(self, link: str) -> Deliver:
+        """Where what ``link``'s channel delivers goes: the receiving node's medium."""
+
+        def deliver(receiver: str, sender: str, packet: bytes) -> None:
+            self._media[receiver].receive(link, packet, sender)
+
+        return deliver
+
+    def _transmitter(self, node: str) -> Transmit:
+        """How ``node``'s modems transmit: onto the link's channel, frame by frame."""
+
+        def transmit(link: str, frames: Sequence[bytes]) -> None:
+            self.channels[link].send(node, *frames)
+
+        return transmit
+
+    # --- what the operator sees --------------------------------------------------------
+
+    def _collect(self, name: str, events: list[OperatorEvent]) -> None:
+        self.recorder.collect(name, events)
+        if self.recording is not None:
+            self.recording.operator(name, events)
+
+    def _command_delay(self, name: str, payload: bytes) -> None:
+        """From the operator's send request to the ROV, for the PDU just received (the
+        multi-hop stack says when it took each; the fixed cycle sends at once)."""
+        sent = self._sent[name]
+        while sent:
+            pdu, at = sent.popleft()
+            if pdu == payload:
+                self.command_delays[name].append(self.scheduler.now - at)
+                return
+
+    @property
+    def stacks(self) -> dict[str, NodeStack]:
+        """Each node's multi-hop stack, by name (none on one link)."""
+        return {name: m.stack for name, m in self._media.items() if m.stack is not None}
+
+    # --- what a script sees (Stage) ------------------------------------------------------
+
+    @property
+    def clock(self) -> Clock:
+        return self.scheduler
+
+    @property
+    def sessions(self) -> dict[str, OperatorSession]:
+        return self.operator.sessions
+
+    @property
+    def script(self) -> str:
+        return self.options.script
+
+    @property
+    def duration_s(self) -> float:
+        return self.options.duration_s
+
+    @property
+    def cycle_s(self) -> float:
+        if self.fixed_cycle is None:
+            raise ConfigError(f"{self.scenario.swarm} runs the multi-hop TDMA: no fixed cycle")
+        return self.fixed_cycle.cycle_s
+
+    def vehicle_limits(self, rov: str) -> VehicleParams:
+        model = self.rovs[rov].model
+        assert model is not None  # virtual time flies the built-in model
+        return model.params
+
+    # --- positions, logs ----------------------------------------------------------------
+
+    def position(self, name: str) -> Position:
+        rov = self.rovs.get(name)
+        return rov.vehicle.position if rov is not None else self._fixed[name]
 
     def log(self, event: dict[str, Any]) -> None:
         if self.options.trace is not None:
             self.options.trace({"t": self.scheduler.now, **event})
-
-    def _where(self, name: str) -> Position:
-        return (
-            self.operator_position
-            if name == self.operator_name
-            else self.rovs[name].vehicle.position
-        )
-
-    def _deliver(self, receiver: str, sender: str, packet: bytes) -> None:
-        if receiver == self.operator_name:
-            self.cycle.receive(packet, sender)
-            return
-        rov = self.rovs[receiver]
-        frames, repaired = self.link.split(packet, rov.node.address)
-        self.repaired += repaired
-        rov.receive([f.payload for f in frames])
 
     # --- running and reporting -------------------------------------------------------
 
@@ -325,27 +274,70 @@ class World:
 
     def report(self, wall_seconds: float) -> dict[str, Any]:
         duration = self.scheduler.now
-        links = links_section(self.scenario, {self.channel.name: self.channel}, duration)
+        header = run_header(
+            self.scenario.swarm, self.profile.name, self.options.seed, duration, wall_seconds
+        )
+        repaired = sum(medium.repaired for medium in self._media.values())
+        links = links_section(self.scenario, self.channels, duration)
+        if self.fixed_cycle is not None:
+            return {
+                **header,
+                "cycle_ms": round(self.fixed_cycle.cycle_s * 1000, 2),
+                "trunk_bytes": self.fixed_cycle.trunk_len,
+                "frames_repaired": repaired,
+                "links": links,
+                **self.recorder.sections(duration),
+            }
+        stacks = self.stacks
         return {
-            **run_header(
-                self.scenario.swarm, self.profile.name, self.options.seed, duration, wall_seconds
-            ),
-            "cycle_ms": round(self.link.cycle_s * 1000, 2),
-            "trunk_bytes": self.link.trunk_len,
-            "frames_repaired": self.repaired + self.cycle.repaired,
+            **header,
+            "trunk_bytes": min(self.plan.trunk.values()),
+            "frames_repaired": repaired,
             "links": links,
             **self.recorder.sections(duration),
+            "rovs": self._rov_sections(duration),
+            "routing": {name: dict(stack.routing.counts) for name, stack in stacks.items()},
+            "queue_drops": {name: stack.dropped for name, stack in stacks.items()},
         }
+
+    def _rov_sections(self, duration: float) -> dict[str, Any]:
+        """The report's ``rovs`` (:func:`~umci.simnet.report.rov_section`); the first
+        status in simulated seconds, as the real-time report counts from the command."""
+        rovs = {}
+        for rov in self.scenario.rovs:
+            record = self.recorder.records[rov.name]
+            delays = self.command_delays[rov.name]
+            rovs[rov.name] = rov_section(
+                self.scenario.hops(rov.name),
+                status_intervals(record.statuses, 0.0, duration),
+                record.statuses[0] if record.statuses else None,
+                record.images,
+                record.image_bytes,
+                duration,
+                status_interval_bound_s=round(self.plan.status_bound_s(rov.name), 3),
+                status_interval_typical_s=round(self.plan.typical_interval_s(rov.name), 3),
+                command_delay_ms_mean=round(mean_std(delays)[0] * 1000, 1),
+            )
+        return rovs
+
+
+def _check(scenario: Scenario, profile: Profile, options: SimOptions, one_link: bool) -> None:
+    """Refuse what the scenario cannot run: relays need addressed frames, the paper's
+    frames carry no address, and only a relay can be lost."""
+    if one_link:
+        if options.script == "relay-loss":
+            raise ConfigError(
+                f"{scenario.swarm} has no relay: relay-loss is for multi-hop scenarios"
+            )
+        if profile.framing is Framing.PAPER and len(scenario.rovs) != 1:
+            raise ConfigError("the paper profile's frames carry no address: one ROV only")
+    elif profile.framing is not Framing.UMCI:
+        raise ConfigError(
+            f"the {profile.name} profile's frames carry no addresses, which "
+            "relays need: use the default profile"
+        )
 
 
 def simulate(scenario: Scenario, options: SimOptions) -> dict[str, Any]:
-    """Run ``scenario`` for ``options.duration_s`` of virtual time; return the report.
-
-    A scenario whose ROVs all sit on the operator's one link runs in :class:`World`
-    (the operator's cycle is the TDMA); any other in the multi-hop world.
-    """
-    if is_one_link(scenario):
-        return World(scenario, options).run()
-    from umci.simnet.swarm import SwarmWorld
-
-    return SwarmWorld(scenario, options).run()
+    """Run ``scenario`` for ``options.duration_s`` of virtual time; return the report."""
+    return World(scenario, options).run()

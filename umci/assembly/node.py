@@ -1,0 +1,125 @@
+"""A node built from the plan: the operator's sessions or a ROV's core, on its medium.
+
+Both runtimes build their nodes here and hand in what differs: the clock (virtual
+or wall), ``transmit`` (a simulated channel, or a link plugin over Zenoh), and for a
+ROV what flies it and what it films (the built-in models, or an autopilot and a
+real camera). What a node is and how it talks follows from the plan alone:
+:mod:`umci.assembly.params` gives its sessions' parameters and
+:mod:`umci.assembly.medium` its medium access, the fixed cycle on one link or the
+multi-hop TDMA.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from umci.assembly.medium import FixedCycle, Medium, OneLinkRov, Stacked, StackedRov, Transmit
+from umci.assembly.params import fixed_cycle, operator_link, operator_params, rov_params
+from umci.assembly.rov_core import Log, Pilot, RovCore
+from umci.camera import Camera
+from umci.config import Node
+from umci.stack.clock import Clock
+from umci.stack.cycle import Events, OperatorCycle
+from umci.stack.operator_session import OperatorSession
+from umci.stack.plan import Plan
+from umci.stack.poller import OperatorPoller, Sent
+
+Heard = Callable[[bytes], None]
+"""``heard(pdu)``: an operator PDU reached the ROV, before its session takes it."""
+
+
+class OperatorNode:
+    """The operator: one session per ROV, driven by its medium."""
+
+    def __init__(
+        self,
+        sessions: dict[str, OperatorSession],
+        medium: Medium,
+        driver: OperatorCycle | OperatorPoller,
+    ):
+        self.sessions = sessions
+        self.medium = medium
+        #: What clocks the sessions: the fixed cycle, or the multi-hop poller.
+        self.driver = driver
+
+    @property
+    def poller(self) -> OperatorPoller | None:
+        """The multi-hop poller (None on one link, whose cycle polls every ROV anyway)."""
+        return self.driver if isinstance(self.driver, OperatorPoller) else None
+
+    def start(self) -> None:
+        """Start polling the ROVs (before the medium starts: the first polls carry the
+        first PDUs)."""
+        self.driver.start()
+
+
+class RovNode:
+    """A ROV: its core (session, vehicle, camera) on its medium."""
+
+    def __init__(self, core: RovCore, medium: OneLinkRov | StackedRov):
+        self.core = core
+        self.medium = medium
+
+
+def operator_node(
+    plan: Plan, clock: Clock, transmit: Transmit, events: Events, *, sent: Sent | None = None
+) -> OperatorNode:
+    """The operator of ``plan``'s scenario. ``events(rov, events)``: what each session
+    reported; ``sent(rov, pdu)``: a PDU went to the multi-hop stack (never called on
+    one link)."""
+    topology = plan.topology
+    sessions = {rov.name: OperatorSession(operator_params(plan, rov.name)) for rov in topology.rovs}
+    cycle = fixed_cycle(plan)
+    if cycle is not None:
+        link = operator_link(topology)
+        addresses = {rov.name: rov.address for rov in topology.rovs}
+        fixed = FixedCycle(cycle, link, clock, sessions, addresses, transmit, events)
+        return OperatorNode(sessions, fixed, fixed.cycle)
+    stacked = Stacked(plan, topology.operator.name, clock, transmit)
+    poller = OperatorPoller(plan, clock, stacked.stack, sessions, events, sent=sent)
+    return OperatorNode(sessions, stacked, poller)
+
+
+def rov_node(
+    plan: Plan,
+    spec: Node,
+    clock: Clock,
+    transmit: Transmit,
+    *,
+    seed: int,
+    log: Log,
+    camera: Camera | None = None,
+    pilot: Pilot | None = None,
+    sequence: Callable[[int], None] | None = None,
+    heard: Heard | None = None,
+) -> RovNode:
+    """The ROV ``spec`` of ``plan``'s scenario; ``camera``, ``pilot`` and ``sequence`` as
+    :class:`~umci.assembly.rov_core.RovCore` takes them (the built-in models unless
+    given). ``heard(pdu)``: told each operator PDU before the core gets it."""
+
+    def deliver(payloads: list[bytes]) -> None:
+        if heard is not None:
+            for payload in payloads:
+                heard(payload)
+        core.receive(payloads)  # the core below, built once its medium is
+
+    name = spec.name
+    cycle = fixed_cycle(plan)
+    medium: OneLinkRov | StackedRov
+    if cycle is not None:
+        link = operator_link(plan.topology)
+        medium = OneLinkRov(cycle, link, spec.address, transmit, deliver)
+    else:
+        medium = StackedRov(plan, name, clock, transmit, deliver)
+    core = RovCore(
+        clock,
+        spec,
+        rov_params(plan, name),
+        seed=seed,
+        send=medium.send,
+        log=log,
+        camera=camera,
+        pilot=pilot,
+        sequence=sequence,
+    )
+    return RovNode(core, medium)

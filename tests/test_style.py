@@ -17,7 +17,7 @@ BIN = Path(sys.executable).parent
     [
         ["ruff", "check", "umci", "tests", "bench"],
         ["ruff", "format", "--check", "umci", "tests", "bench"],
-        ["mypy", "umci/stack", "umci/config", "umci/keys.py", "umci/expr.py"],
+        ["mypy", "umci"],  # strict (pyproject.toml), the whole package
     ],
     ids=["ruff-check", "ruff-format", "mypy"],
 )

@@ -23,7 +23,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import BinaryIO
+from typing import IO
 
 from umci import config
 from umci.runtime.untrusted import Refusals
@@ -221,7 +221,7 @@ class _Worker:
         )  # fmt: skip
         assert self.proc.stdin is not None
         assert self.proc.stdout is not None
-        self._to: BinaryIO = self.proc.stdin
+        self._to: IO[bytes] = self.proc.stdin
         self._from = self.proc.stdout.fileno()
         self._ready = False
 

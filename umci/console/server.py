@@ -427,7 +427,7 @@ async def serve(
             stats.cancel()
         finally:
             console.detach()
-            session.close()  # type: ignore[no-untyped-call]
+            session.close()
     finally:
         await runner.cleanup()
 
@@ -437,7 +437,7 @@ def _settle(
 ) -> None:
     if future.done():  # stopped meanwhile: nobody will close it
         if session is not None:
-            session.close()  # type: ignore[no-untyped-call]
+            session.close()
         return
     if error is not None:
         future.set_exception(error)

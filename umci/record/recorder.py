@@ -100,8 +100,8 @@ class Recorder:
 
     def close(self) -> None:
         """Stop listening, write what is queued, and finish the file."""
-        self._subscriber.undeclare()  # type: ignore[no-untyped-call]
-        self._liveliness.undeclare()  # type: ignore[no-untyped-call]
+        self._subscriber.undeclare()
+        self._liveliness.undeclare()
         self._queue.put(None)
         self._thread.join()
         self.writer.close()

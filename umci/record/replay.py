@@ -100,7 +100,7 @@ class Replayer:
             if message.data == b"put" and key not in self._tokens:
                 self._tokens[key] = self.session.liveliness().declare_token(key)
             elif message.data == b"delete" and key in self._tokens:
-                self._tokens.pop(key).undeclare()  # type: ignore[no-untyped-call]
+                self._tokens.pop(key).undeclare()
             return
         encoding = message.metadata.get("zenoh_encoding") or (
             MSGPACK if message.message_encoding == "msgpack" else "application/octet-stream"
@@ -125,7 +125,7 @@ class Replayer:
         """
         time.sleep(LINGER_S)
         for token in self._tokens.values():
-            token.undeclare()  # type: ignore[no-untyped-call]
+            token.undeclare()
         self._tokens.clear()
 
 

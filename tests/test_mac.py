@@ -85,7 +85,7 @@ def _operator_stack() -> tuple[Scheduler, NodeStack, list[float]]:
     clock = Scheduler()
     sent: list[float] = []
     stack = NodeStack(Plan(config.load_default().topology(), DEFAULT), "operator", clock,
-                      lambda link, raw: sent.append(clock.now))  # fmt: skip
+                      lambda link, raw: sent.append(clock.now), lambda frame: None)  # fmt: skip
     stack.start()
     return clock, stack, sent
 
@@ -130,7 +130,7 @@ def test_a_poll_carries_a_frame_for_every_node_below_and_a_reply_all_that_waits(
     stacks: dict[str, NodeStack] = {}
     for name in ("operator", "relay"):
         stacks[name] = NodeStack(plan, name, clock, lambda link, raw, name=name: packets.append(
-            (name, link, raw)))  # fmt: skip
+            (name, link, raw)), lambda frame: None)  # fmt: skip
     rovs = [r.address for r in scenario.rovs]
     stacks["relay"].start()  # bare polls on rf1
     stacks["operator"].start()  # a bare poll of the relay
@@ -197,11 +197,11 @@ def _iv1_and_iv2(answer: bool) -> tuple[Scheduler, NodeStack, list[tuple[float, 
             other = "iv2" if node == "iv1" else "iv1"
             clock.after(0.001, lambda: stacks[other].receive("vlc1", raw))
 
+    answers = {"iv1": Frame(b"iv1 answer", 2, 0), "iv2": Frame(b"iv2 answer", 3, 0)}
     for name in ("iv1", "iv2"):
-        stacks[name] = NodeStack(plan, name, clock, partial(transmit, name))
+        answer_up = partial(lambda node, frame: stacks[node].send(answers[node]), name)
+        stacks[name] = NodeStack(plan, name, clock, partial(transmit, name), answer_up)
         stacks[name].start()
-    stacks["iv1"].deliver = lambda frame: stacks["iv1"].send(Frame(b"iv1 answer", 2, 0))
-    stacks["iv2"].deliver = lambda frame: stacks["iv2"].send(Frame(b"iv2 answer", 3, 0))
     return clock, stacks["iv1"], up
 
 

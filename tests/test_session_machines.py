@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
 from enum import Enum
 from types import ModuleType
 
@@ -132,10 +131,9 @@ def test_the_accept_timeout_is_a_timer_and_fires_when_due() -> None:
 
 
 class FakeStack:
-    """What the poller needs of a node stack: a deliver hook and a send that records."""
+    """What the poller needs of a node stack: a send that records."""
 
     def __init__(self) -> None:
-        self.deliver: Callable[[Frame], None] | None = None
         self.sent: list[tuple[float, bytes]] = []
         self.clock: Scheduler | None = None
 
@@ -159,9 +157,8 @@ def test_the_poller_asks_a_silent_session_again_when_its_silence_ends() -> None:
     clock.at(1.0, poller.start)
 
     def answer() -> None:
-        assert stack.deliver is not None
         for reply in rov.receive(stack.sent[-1][1], clock.now):
-            stack.deliver(Frame(reply, address, OPERATOR_ADDRESS))
+            poller.arrived(Frame(reply, address, OPERATOR_ADDRESS))
 
     clock.at(1.5, answer)
     clock.run(until=1.5 + 7.3 + 0.1)

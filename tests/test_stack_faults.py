@@ -297,7 +297,7 @@ def test_a_slot_that_raises_inside_the_stack_is_given_its_next_one() -> None:
     clock = Scheduler(strict=False)
     sent: list[float] = []
     stack = NodeStack(Plan(config.load_default().topology(), DEFAULT), "operator", clock,
-                      lambda link, raw: sent.append(clock.now))  # fmt: skip
+                      lambda link, raw: sent.append(clock.now), lambda frame: None)  # fmt: skip
     (link,) = stack.links.values()
     broken = RaisesOnce(clock, 0.0, link.queue.pop_fitting, AssertionError("a bug in the queue"))
     stack.start()  # the first poll goes
@@ -316,7 +316,6 @@ def test_a_raising_deliver_loses_that_frame_only() -> None:
     frame of a packet: the next frame of the same packet is still delivered."""
     clock = Scheduler(strict=False)
     plan = Plan(config.load_default().topology(), DEFAULT)
-    stack = NodeStack(plan, "relay", clock, lambda link, raw: None)
     got: list[bytes] = []
 
     def deliver(frame: Frame) -> None:
@@ -324,7 +323,7 @@ def test_a_raising_deliver_loses_that_frame_only() -> None:
             raise ValueError("the agent could not take it")
         got.append(frame.payload)
 
-    stack.deliver = deliver
+    stack = NodeStack(plan, "relay", clock, lambda link, raw: None, deliver)
     relay = stack.address
     packet = encode_frame(Frame(b"bad", OPERATOR_ADDRESS, relay)) + encode_frame(
         Frame(b"good", OPERATOR_ADDRESS, relay)

@@ -28,6 +28,23 @@ def test_every_rov_reports_and_sends_images_within_the_bound(mission: dict[str, 
         assert rov["status_interval_s_max"] <= rov["status_interval_bound_s"], name
         assert rov["images_delivered"] > 0, name
         assert rov["command_delay_ms_mean"] > 0, name
+        assert rov["undecodable_pdus"] == {"operator": 0, "rov": 0}, name
+
+
+def test_a_pdu_that_does_not_decode_is_counted_in_its_rovs_report() -> None:
+    """The operator broadcasts a payload no session decodes: every ROV's session drops
+    it and the report says so, on the ROV's side of each section."""
+    from umci.simnet.world import World
+    from umci.stack.frame import BROADCAST_ADDRESS, Frame
+
+    world = World(TWINBOT, SimOptions(duration_s=60, seed=1))
+    stack = world.operator.medium.stack
+    assert stack is not None
+    stack.send(Frame(b"\xff", 0, BROADCAST_ADDRESS))
+    rovs = world.run()["rovs"]
+    assert {name: rov["undecodable_pdus"] for name, rov in rovs.items()} == {
+        r.name: {"operator": 0, "rov": 1} for r in TWINBOT.rovs
+    }
 
 
 def test_no_collision_on_any_link_without_bit_errors(mission: dict[str, Any]) -> None:

@@ -23,6 +23,7 @@ from typing import Protocol
 from umci.stack.clock import Clock
 from umci.stack.cycle import Events, OneLink, OperatorCycle
 from umci.stack.frame import OPERATOR_ADDRESS, Frame
+from umci.stack.node import Deliver as FrameDeliver
 from umci.stack.node import NodeStack
 from umci.stack.operator_session import OperatorSession
 from umci.stack.plan import Plan
@@ -115,12 +116,16 @@ class OneLinkRov:
 class Stacked:
     """A node's :class:`~umci.stack.node.NodeStack` on a multi-hop scenario."""
 
-    def __init__(self, plan: Plan, name: str, clock: Clock, transmit: Transmit):
+    def __init__(
+        self, plan: Plan, name: str, clock: Clock, transmit: Transmit, deliver: FrameDeliver
+    ):
+        """``deliver(frame)``: each frame for this node, as the stack takes it."""
         self.stack: NodeStack = NodeStack(
             plan,
             name,
             clock,
             lambda link, packet: transmit(link, (packet,)),
+            deliver,
             repair=plan.profile.repair_single_bit,
         )
 
@@ -140,8 +145,7 @@ class StackedRov(Stacked):
     the frames for it come up one by one (the stack relays the others')."""
 
     def __init__(self, plan: Plan, name: str, clock: Clock, transmit: Transmit, deliver: Deliver):
-        super().__init__(plan, name, clock, transmit)
-        self.stack.deliver = lambda frame: deliver([frame.payload])
+        super().__init__(plan, name, clock, transmit, lambda frame: deliver([frame.payload]))
 
     def send(self, pdus: list[bytes]) -> None:
         for pdu in pdus:

@@ -15,11 +15,12 @@ from collections.abc import Callable
 
 from umci.assembly.medium import FixedCycle, Medium, OneLinkRov, Stacked, StackedRov, Transmit
 from umci.assembly.params import fixed_cycle, operator_link, operator_params, rov_params
-from umci.assembly.rov_core import Log, Pilot, RovCore
+from umci.assembly.rov_core import Log, OnOffer, Pilot, RovCore
 from umci.camera import Camera
 from umci.config import Node
 from umci.stack.clock import Clock
 from umci.stack.cycle import Events, OperatorCycle
+from umci.stack.frame import Frame
 from umci.stack.operator_session import OperatorSession
 from umci.stack.plan import Plan
 from umci.stack.poller import OperatorPoller, Sent
@@ -75,7 +76,11 @@ def operator_node(
         addresses = {rov.name: rov.address for rov in topology.rovs}
         fixed = FixedCycle(cycle, link, clock, sessions, addresses, transmit, events)
         return OperatorNode(sessions, fixed, fixed.cycle)
-    stacked = Stacked(plan, topology.operator.name, clock, transmit)
+
+    def arrived(frame: Frame) -> None:
+        poller.arrived(frame)  # the poller below, built once its stack is
+
+    stacked = Stacked(plan, topology.operator.name, clock, transmit, arrived)
     poller = OperatorPoller(plan, clock, stacked.stack, sessions, events, sent=sent)
     return OperatorNode(sessions, stacked, poller)
 
@@ -92,10 +97,11 @@ def rov_node(
     pilot: Pilot | None = None,
     sequence: Callable[[int], None] | None = None,
     heard: Heard | None = None,
+    on_offer: OnOffer | None = None,
 ) -> RovNode:
-    """The ROV ``spec`` of ``plan``'s scenario; ``camera``, ``pilot`` and ``sequence`` as
-    :class:`~umci.assembly.rov_core.RovCore` takes them (the built-in models unless
-    given). ``heard(pdu)``: told each operator PDU before the core gets it."""
+    """The ROV ``spec`` of ``plan``'s scenario; ``camera``, ``pilot``, ``sequence`` and
+    ``on_offer`` as :class:`~umci.assembly.rov_core.RovCore` takes them (the built-in
+    models unless given). ``heard(pdu)``: told each operator PDU before the core gets it."""
 
     def deliver(payloads: list[bytes]) -> None:
         if heard is not None:
@@ -121,5 +127,6 @@ def rov_node(
         camera=camera,
         pilot=pilot,
         sequence=sequence,
+        on_offer=on_offer,
     )
     return RovNode(core, medium)

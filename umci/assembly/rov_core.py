@@ -126,6 +126,18 @@ class ModelPilot:
 Send = Callable[[list[bytes]], None]
 """``send(pdus)``: hand PDUs to the link, together in one transmission."""
 Log = Callable[[dict[str, Any]], None]
+OnOffer = Callable[[bytes], None]
+"""``on_offer(image)``: an image went to the session, as it goes."""
+
+
+def seabed_camera(node: Node, seed: int) -> SeabedCamera:
+    """The simulated camera ``node`` films with unless given one: ``node.camera``'s size
+    over a seabed :data:`SEABED_BELOW_START_M` below its start, one seabed per seed
+    (the ROVs of a world look at the same bottom)."""
+    view = node.camera or CameraConfig()
+    return SeabedCamera(
+        seed, view.width, view.height, seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M
+    )
 
 
 class RovCore:
@@ -143,13 +155,17 @@ class RovCore:
         camera: Camera | None = None,
         pilot: Pilot | None = None,
         sequence: Callable[[int], None] | None = None,
+        on_offer: OnOffer | None = None,
     ):
-        """``camera``: the simulated one of ``node.camera``'s size unless given one (the
-        ROV agent brings a real camera when the scenario names one). ``pilot``: the
+        """``camera``: :func:`seabed_camera` unless given one (the ROV agent brings a
+        real camera when the scenario names one). ``pilot``: the
         built-in model, stepped here, unless given one that flies by itself.
         ``sequence(eoid)``: told the OID the session expects next whenever an order
         changes it, before the reply goes out and the order is carried out (the ROV
-        agent stores it, so that a restarted process resumes the sequence)."""
+        agent stores it, so that a restarted process resumes the sequence).
+        ``on_offer(image)``: told each image offered to the session, as it is offered
+        (``umci sim --record`` writes the camera's frame of it as the report's ground
+        truth)."""
         self.scheduler = scheduler
         self.node = node
         self.name = node.name
@@ -167,10 +183,7 @@ class RovCore:
         else:
             self.vehicle = pilot
         view = node.camera or CameraConfig()
-        # One seabed per world seed: the ROVs of a world look at the same bottom.
-        self.camera: Camera = camera or SeabedCamera(
-            seed, view.width, view.height, seabed_depth_m=node.pose.down_m + SEABED_BELOW_START_M
-        )
+        self.camera: Camera = camera or seabed_camera(node, seed)
         self.images = ImagePipeline(
             self.camera, self.session, ImageSettings(size_bytes=DEFAULT_IMAGE_BYTES), fps=view.fps
         )
@@ -183,9 +196,7 @@ class RovCore:
         #: at most two (in flight and queued), so older offers were delivered or
         #: dropped. The camera grid can make two images in a row the same bytes.
         self.offered: collections.deque[tuple[str, float]] = collections.deque(maxlen=2)
-        #: Told each image offered to the session, as it is offered (``umci sim --record``
-        #: writes the camera's frame of it as the report's ground truth).
-        self.on_offer: Callable[[bytes], None] | None = None
+        self._on_offer = on_offer
         self._timer = scheduler.at(self.session.next_timer(), self._on_timer)
         scheduler.after(VEHICLE_STEP_S, self._step)
 
@@ -317,8 +328,8 @@ class RovCore:
         image = self.images.offer(now, vehicle.position, vehicle.heading_deg)
         if image is not None:
             self.offered.append((hashlib.sha1(image).hexdigest(), now))
-            if self.on_offer is not None:
-                self.on_offer(image)
+            if self._on_offer is not None:
+                self._on_offer(image)
 
     def delivered(self, image: bytes) -> float | None:
         """When the image the operator just received was offered (None if unknown)."""

@@ -21,11 +21,10 @@ from umci import keys
 from umci.config.checks import check_links, check_nodes, check_tree
 from umci.config.fields import Flag, Integer, LocatedError, Model, NotAFlag, Number
 from umci.config.modems import Medium, ModemModel, resolve_modems
-from umci.errors import ConfigError
 from umci.stack.frame import BROADCAST_ADDRESS, OPERATOR_ADDRESS
 from umci.stack.orders import CM_PER_M, POSITION_LIMIT_CM
 from umci.stack.recovery import Position
-from umci.stack.topology import Topology, TopologyLink, TopologyNode
+from umci.stack.topology import Topology, TopologyLink, TopologyNode, by_name
 
 #: A pose must be one the wire can carry: a ROV's status and a GoTo hold each NED
 #: coordinate as an int16 of centimetres, so -327.68..327.67 m from the operator's
@@ -314,11 +313,7 @@ class Scenario(Model):
 
     def node(self, name: str) -> Node:
         """The node called ``name``."""
-        for node in self.nodes:
-            if node.name == name:
-                return node
-        names = ", ".join(node.name for node in self.nodes)
-        raise ConfigError(f"swarm {self.swarm} has no node {name!r} (nodes: {names})")
+        return by_name(self.nodes, name, kind="node", swarm=self.swarm)
 
     def node_by_address(self, address: int) -> Node | None:
         """The node with ``address``, or None: addresses come off the wire, unchecked."""
@@ -336,11 +331,7 @@ class Scenario(Model):
 
     def link(self, name: str) -> Link:
         """The link called ``name``."""
-        for link in self.links:
-            if link.name == name:
-                return link
-        names = ", ".join(link.name for link in self.links)
-        raise ConfigError(f"swarm {self.swarm} has no link {name!r} (links: {names})")
+        return by_name(self.links, name, kind="link", swarm=self.swarm)
 
     def parent(self, name: str) -> tuple[str, str] | None:
         """``(parent node, link)`` toward the operator; None for the operator."""
@@ -360,8 +351,7 @@ class Scenario(Model):
 
     def links_of(self, name: str) -> tuple[Link, ...]:
         """The links ``name`` is on, in file order."""
-        self.node(name)
-        return tuple(link for link in self.links if name in link.nodes)
+        return tuple(self.link(link.name) for link in self.topology().links_of(name))
 
     def modem_of(self, link_name: str) -> ModemModel:
         """The channel model of a link."""

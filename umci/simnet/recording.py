@@ -104,17 +104,22 @@ class GroundTruth:
     """
 
     def __init__(
-        self, rov: RovCore, addr: int, key: str, put: Callable[[str, bytes], None], clock: Scheduler
+        self,
+        camera: Camera,
+        addr: int,
+        key: str,
+        put: Callable[[str, bytes], None],
+        clock: Scheduler,
     ):
-        """``put(key, payload)`` writes a sample at ``clock``'s time."""
+        """``camera``: the ROV's; it films through :attr:`witness` (the camera to give
+        the ROV), and :meth:`offered` is to be told each image it offers.
+        ``put(key, payload)`` writes a sample at ``clock``'s time."""
         self.addr = addr
         self.clock = clock
         self.put = put
         self.key = key
         self.sequence = 0
-        self.witness = _Witness(rov.images.camera)
-        rov.images.camera = self.witness
-        rov.on_offer = self.offered
+        self.witness = _Witness(camera)
         self._png: OrderedDict[str, bytes] = OrderedDict()
 
     def offered(self, image: bytes) -> None:
@@ -154,16 +159,18 @@ class SimRecording:
         path: Path,
         scenario: Scenario,
         scheduler: Scheduler,
-        rovs: Mapping[str, RovCore],
         *,
         typical_s: Mapping[str, float],
         bound_s: Mapping[str, float],
         run: Mapping[str, object],
     ):
-        """``run``: what ran (seed, profile, script, ber, duration_s), for the metadata."""
+        """``run``: what ran (seed, profile, script, ber, duration_s), for the metadata.
+        The record exists before the world's nodes (their channels trace into it,
+        their cameras film through :meth:`ground_truth`'s witness) and is written from
+        :meth:`start` on."""
         self.swarm = scenario.swarm
         self.scheduler = scheduler
-        self.rovs = rovs
+        self.rovs: Mapping[str, RovCore] = {}
         metadata = {
             "swarm": self.swarm,
             "keys": keys.everything(self.swarm),
@@ -179,13 +186,22 @@ class SimRecording:
         self.address = {rov.name: rov.address for rov in scenario.rovs}
         self.feed = OperatorFeed(self.swarm, self.address, typical_s, bound_s)
         self.max_size = largest_camera(scenario)
-        offered = {name: keys.camera_offered(self.swarm, name) for name in rovs}
-        self.truth = [
-            GroundTruth(rov, self.address[n], offered[n], self._put, scheduler)
-            for n, rov in rovs.items()
-        ]
         self._tokens = [keys.alive(self.swarm, n.name) for n in scenario.nodes]
         self._tokens.append(keys.simnet_alive(self.swarm))
+
+    def ground_truth(self, rov: str, camera: Camera) -> GroundTruth:
+        """What records the frames ``rov``'s images are coded from: build the ROV with
+        its ``witness`` as the camera and its ``offered`` as the core's ``on_offer``."""
+        key = keys.camera_offered(self.swarm, rov)
+        return GroundTruth(camera, self.address[rov], key, self._put, self.scheduler)
+
+    def start(self, rovs: Mapping[str, RovCore]) -> None:
+        """Start the record (the tokens, the link watch, the poses of ``rovs``) once the
+        world's nodes are built and before its script starts: the scheduler runs the
+        timers of one instant in the order they were set, and the record's follow the
+        nodes' ones (a pose is the vehicle's after that instant's step)."""
+        self.rovs = rovs
+        scheduler = self.scheduler
         for token in self._tokens:
             self._put(token, b"put", "text/plain", "liveliness")
         self.feed.start(scheduler.now)

@@ -13,7 +13,7 @@ figures exactly.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 from umci.config import Scenario
@@ -179,6 +179,19 @@ class StatusTimes:
         }
 
 
+@dataclass(frozen=True)
+class Undecodable:
+    """The PDUs between the operator and one ROV that a good frame brought and their
+    sessions could not decode, counted and dropped
+    (:attr:`~umci.stack.operator_session.OperatorSession.undecodable`,
+    :attr:`~umci.stack.rov_session.RovSession.undecodable`): none in a healthy run."""
+
+    #: ROV PDUs the operator's session with this ROV dropped.
+    operator: int
+    #: Operator PDUs this ROV's session dropped.
+    rov: int
+
+
 def rov_section(
     hops: int,
     statuses: Mapping[str, float],
@@ -186,11 +199,14 @@ def rov_section(
     images: int,
     image_bytes: int,
     duration: float,
+    *,
+    undecodable: Undecodable | None,
     **more: object,
 ) -> dict[str, Any]:
     """One ROV's entry in the report's ``rovs``, the same in ``umci sim`` (multi-hop) and
     ``umci swarm``: its hops, its status figures (:meth:`StatusTimes.intervals`), when
-    its first status came (None: never), and its images' goodput over ``duration``.
+    its first status came (None: never), its images' goodput over ``duration`` and the
+    PDUs its sessions dropped undecoded (None: the runtime does not know them).
     ``more``: what only one runtime knows (the simulator's bounds and command delay,
     the real-time first image), after the first status."""
     return {
@@ -200,6 +216,7 @@ def rov_section(
         **more,
         "image_goodput_bps": round(image_bytes * 8 / duration, 2),
         "images_delivered": images,
+        "undecodable_pdus": None if undecodable is None else asdict(undecodable),
     }
 
 

@@ -26,7 +26,8 @@ from umci.assembly.channels import link_channel, modem_models
 from umci.assembly.medium import Medium, Transmit
 from umci.assembly.node import operator_node, rov_node
 from umci.assembly.params import fixed_cycle, operator_link
-from umci.assembly.rov_core import RovCore
+from umci.assembly.rov_core import OnOffer, RovCore, seabed_camera
+from umci.camera import Camera
 from umci.config import Scenario
 from umci.errors import ConfigError
 from umci.models.channel import Deliver, mean_std
@@ -35,6 +36,7 @@ from umci.simnet import SCRIPTS
 from umci.simnet.link_script import OperatorScript
 from umci.simnet.report import (
     Recorder,
+    Undecodable,
     links_section,
     rov_section,
     run_header,
@@ -116,6 +118,10 @@ class World:
         )
         #: The operator's fixed cycle on one link (None: the multi-hop TDMA).
         self.fixed_cycle = fixed_cycle(self.plan)
+        self.recording = self._recording()
+        trace = options.trace
+        if self.recording is not None:
+            trace = self.recording.channel_trace(options.trace)
         self.channels = {
             name: link_channel(
                 scenario,
@@ -125,7 +131,7 @@ class World:
                 seed=options.seed,
                 position=self.position,
                 deliver=self._receiver(name),
-                trace=options.trace,
+                trace=trace,
             )
             for name, model in models.items()
         }
@@ -142,6 +148,11 @@ class World:
         self._media: dict[str, Medium] = {scenario.operator.name: self.operator.medium}
         self.rovs: dict[str, RovCore] = {}
         for rov in scenario.rovs:
+            camera: Camera | None = None
+            on_offer: OnOffer | None = None
+            if self.recording is not None:
+                truth = self.recording.ground_truth(rov.name, seabed_camera(rov, options.seed))
+                camera, on_offer = truth.witness, truth.offered
             node = rov_node(
                 self.plan,
                 rov,
@@ -149,14 +160,17 @@ class World:
                 self._transmitter(rov.name),
                 seed=options.seed,
                 log=self.log,
+                camera=camera,
                 heard=functools.partial(self._command_delay, rov.name),
+                on_offer=on_offer,
             )
             self.rovs[rov.name] = node.core
             self._media[rov.name] = node.medium
         #: Where the nodes that do not move are (the channel asks for every frame).
         self._fixed = {n.name: n.pose.position() for n in scenario.nodes if n.name not in self.rovs}
         self.recorder = Recorder(self.rovs, self.log)
-        self.recording = self._recording()
+        if self.recording is not None:
+            self.recording.start(self.rovs)
         (OperatorScript(self) if one_link else SwarmScript(self)).start()
         self.operator.start()
         for spec in scenario.nodes:
@@ -172,18 +186,14 @@ class World:
         from umci.simnet.recording import SimRecording
 
         names = [rov.name for rov in self.scenario.rovs]
-        recording = SimRecording(
+        return SimRecording(
             self.options.record,
             self.scenario,
             self.scheduler,
-            self.rovs,
             typical_s={n: self.plan.typical_interval_s(n) for n in names},
             bound_s={n: self.plan.status_bound_s(n) for n in names},
             run=self.options.run_metadata(),
         )
-        for channel in self.channels.values():
-            channel.trace = recording.channel_trace(self.options.trace)
-        return recording
 
     def _receiver(self, link: str) -> Deliver:
         """Where what ``link``'s channel delivers goes: the receiving node's medium."""
@@ -314,6 +324,10 @@ class World:
                 record.images,
                 record.image_bytes,
                 duration,
+                undecodable=Undecodable(
+                    self.operator.sessions[rov.name].undecodable,
+                    self.rovs[rov.name].session.undecodable,
+                ),
                 status_interval_bound_s=round(self.plan.status_bound_s(rov.name), 3),
                 status_interval_typical_s=round(self.plan.typical_interval_s(rov.name), 3),
                 command_delay_ms_mean=round(mean_std(delays)[0] * 1000, 1),

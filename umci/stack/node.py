@@ -12,9 +12,9 @@ static routes (:mod:`umci.stack.routing`); frames for the node itself go to
 ``deliver``.
 
 No I/O: the caller says what arrived on which link (:meth:`NodeStack.receive`) and
-gives a ``transmit(link, packet)`` callback and a clock. The multi-hop simulator
-runs one stack per node on the virtual clock; ``umci node`` runs one on the wall
-clock, with Zenoh GPLI keys as its links.
+gives a ``transmit(link, packet)`` and a ``deliver(frame)`` callback and a clock. The
+multi-hop simulator runs one stack per node on the virtual clock; ``umci node`` runs
+one on the wall clock, with Zenoh GPLI keys as its links.
 
 Nothing the callbacks raise stops the TDMA. An exception from ``transmit`` costs that
 transmission (a poll counts as sent and lost, so its deadline still comes), one from
@@ -65,6 +65,7 @@ class NodeStack:
         name: str,
         clock: Clock,
         transmit: Transmit,
+        deliver: Deliver,
         *,
         repair: bool = False,
     ):
@@ -73,6 +74,7 @@ class NodeStack:
         self.address = topology.node(name).address
         self.clock = clock
         self.transmit = transmit
+        self.deliver = deliver
         self.repair = repair
         self.routing = plan.routing[name]
         parent = topology.parent(name)
@@ -96,7 +98,6 @@ class NodeStack:
             for slave in link.nodes
             if slave != name
         }
-        self.deliver: Deliver = lambda frame: None
         #: While a packet's frames are queued: the links whose polls wait for the rest.
         self._holding: set[str] | None = None
         self._started = False

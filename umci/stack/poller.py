@@ -53,7 +53,6 @@ class OperatorPoller:
         self.address = {name: plan.topology.node(name).address for name in sessions}
         self._by_address = {address: name for name, address in self.address.items()}
         self._waiting: dict[str, Cancellable] = {}
-        stack.deliver = self._arrived
 
     def start(self) -> None:
         """Send every ROV its first PDU."""
@@ -68,7 +67,9 @@ class OperatorPoller:
             waiting.cancel()
         self._next(name)
 
-    def _arrived(self, frame: Frame) -> None:
+    def arrived(self, frame: Frame) -> None:
+        """A frame for the operator: the ``deliver`` of its stack (built before this
+        poller, which sends through it, so the assembly passes this method on)."""
         name = self._by_address.get(frame.src if frame.src is not None else -1)
         if name is None:
             return

@@ -13,13 +13,35 @@ or a burst, and every simulated or emulated medium, times a transmission with it
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol, TypeVar
 
 from umci.errors import ConfigError
 from umci.stack.recovery import Position
 
 #: A modem's latency stays within this many jitter deviations of its typical value.
 JITTER_BOUND_SIGMAS = 4.0
+
+
+class Named(Protocol):
+    """A swarm's node or link, as the topology or the schema holds it."""
+
+    @property
+    def name(self) -> str: ...
+
+
+N = TypeVar("N", bound=Named)
+
+
+def by_name(items: Sequence[N], name: str, *, kind: str, swarm: str) -> N:
+    """The ``kind`` (node, link) of ``swarm`` called ``name``; a :class:`ConfigError`
+    naming those there are if none is (the topology and the schema look up alike)."""
+    for item in items:
+        if item.name == name:
+            return item
+    names = ", ".join(item.name for item in items)
+    raise ConfigError(f"swarm {swarm} has no {kind} {name!r} ({kind}s: {names})")
 
 
 @dataclass(frozen=True)
@@ -109,11 +131,7 @@ class Topology:
 
     def node(self, name: str) -> TopologyNode:
         """The node called ``name``."""
-        for node in self.nodes:
-            if node.name == name:
-                return node
-        names = ", ".join(node.name for node in self.nodes)
-        raise ConfigError(f"swarm {self.swarm} has no node {name!r} (nodes: {names})")
+        return by_name(self.nodes, name, kind="node", swarm=self.swarm)
 
     @property
     def operator(self) -> TopologyNode:
@@ -127,11 +145,7 @@ class Topology:
 
     def link(self, name: str) -> TopologyLink:
         """The link called ``name``."""
-        for link in self.links:
-            if link.name == name:
-                return link
-        names = ", ".join(link.name for link in self.links)
-        raise ConfigError(f"swarm {self.swarm} has no link {name!r} (links: {names})")
+        return by_name(self.links, name, kind="link", swarm=self.swarm)
 
     def links_of(self, name: str) -> tuple[TopologyLink, ...]:
         """The links ``name`` is on, in order."""

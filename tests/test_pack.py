@@ -20,6 +20,7 @@ from tests.conftest import free_port
 from tests.helpers import ROOT, run_umci, wait_for_images
 from umci import config, keys
 from umci.runtime import messages
+from umci.runtime.children import SwarmOptions
 from umci.runtime.swarm import Swarm
 from umci.runtime.zsession import open_session
 
@@ -57,7 +58,7 @@ def test_a_pack_refuses_what_its_scenario_does_not_have(args: list[str], says: s
 def test_a_packed_swarm_has_a_process_per_kind_and_the_nodes_dealt_among_n(
     tmp_path: Path,
 ) -> None:
-    swarm = Swarm(TWINBOT, tmp_path / "s.yaml", "tcp/127.0.0.1:1", tmp_path, pack=2)
+    swarm = Swarm(TWINBOT, tmp_path / "s.yaml", "tcp/127.0.0.1:1", tmp_path, SwarmOptions(pack=2))
     names = [child.name for child in swarm.children]
     assert names == ["router", "simnet", "links", "vehicles", "nodes 1", "nodes 2"]
     by_name = {child.name: child.args for child in swarm.children}

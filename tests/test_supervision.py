@@ -29,6 +29,7 @@ from umci import config
 from umci.console.address import ConsoleAddress
 from umci.errors import UmciError
 from umci.runtime import swarm as swarm_module
+from umci.runtime.children import SwarmOptions
 from umci.runtime.swarm import Swarm
 from umci.simnet.report import status_intervals
 
@@ -90,7 +91,9 @@ def test_every_child_of_a_killed_swarm_dies_with_it(tmp_path: Path, leftovers: l
     endpoint, port = f"tcp/127.0.0.1:{free_port()}", free_port()
     console = ConsoleAddress.for_listen("127.0.0.1", port)
     scenario = config.load_scenario(MERBOTS)
-    expected = len(Swarm(scenario, MERBOTS, endpoint, tmp_path, console=console).children)
+    expected = len(
+        Swarm(scenario, MERBOTS, endpoint, tmp_path, SwarmOptions(console=console)).children
+    )
     supervisor = subprocess.Popen(
         [*UMCI, "swarm", str(MERBOTS), "--duration", "120", "--listen", endpoint,
          "--console", console.listen, "--logs", str(tmp_path)],

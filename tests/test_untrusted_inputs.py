@@ -321,3 +321,12 @@ def test_a_flood_handed_to_the_loop_is_bounded_and_a_failing_sample_does_not_sto
         assert refusals.counts() == {"backlog": 5, "failed": 1}
     finally:
         loop.close()
+
+
+def test_a_transmission_is_taken_within_one_to_its_bound_and_refused_by_kind_outside() -> None:
+    """Every relayed transmission (a plugin's tx, the channel's air, a node's rx) is
+    checked by one rule: empty and oversize ones are refused under their own kinds."""
+    refusals = Refusals(logging.getLogger("test"))
+    taken = [refusals.within("tx", size, 10, f"a {size}-byte tx") for size in (0, 1, 10, 11)]
+    assert taken == [False, True, True, False]
+    assert refusals.counts() == {"tx_empty": 1, "tx_too_large": 1}

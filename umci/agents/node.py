@@ -30,7 +30,7 @@ from umci import keys
 from umci.assembly.medium import Medium
 from umci.config import Scenario
 from umci.runtime.clock import RealTimeClock
-from umci.runtime.untrusted import DEVICE_HEADER_BYTES, Handoff, Refusals, max_transmission_bytes
+from umci.runtime.untrusted import Handoff, Refusals, max_air_bytes
 
 log = logging.getLogger(__name__)
 
@@ -90,10 +90,7 @@ class NodeLinks:
         self._handoff = Handoff(self.clock.call_soon, self.refused)
         links = [link.name for link in scenario.links_of(name)]
         #: Per link, the largest packet its modem can have received.
-        self._max_rx = {
-            link: max_transmission_bytes(scenario.modem_of(link)) + DEVICE_HEADER_BYTES
-            for link in links
-        }
+        self._max_rx = {link: max_air_bytes(scenario.modem_of(link)) for link in links}
         self._subscribers = [
             session.declare_subscriber(
                 keys.gpli_rx(self.swarm, name, link),
@@ -121,9 +118,9 @@ class NodeLinks:
 
     def _on_rx(self, link: str, sample: zenoh.Sample) -> None:
         size, most = len(sample.payload), self._max_rx[link]
-        if not 0 < size <= most:
-            kind = "rx_empty" if size == 0 else "rx_too_large"
-            self.refused.refuse(kind, f"{link}: a {size}-byte rx (a modem hears 1..{most})")
+        if not self.refused.within(
+            "rx", size, most, f"{link}: a {size}-byte rx", bound="a modem hears"
+        ):
             return
         self._handoff.submit(f"rx on {link}", self._received, link, sample.payload.to_bytes())
 

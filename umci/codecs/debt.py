@@ -296,6 +296,26 @@ class _Coder:
         self.known = np.zeros(count, np.int64)
         self.nodesig = np.zeros(self.nodes, np.int8)
         self.ctx = ctx
+        self.bands = bands
+
+    def run(
+        self,
+        decoding: bool,
+        top: int,
+        mag: np.ndarray,
+        sign: np.ndarray,
+        nodemax: np.ndarray,
+        buf: np.ndarray,
+        st: np.ndarray,
+    ) -> int:
+        """The bit-plane pass over these arrays: the encoder and the decoder walk the
+        same planes, trees and contexts, so they run one pass (``decoding`` picks the
+        side); returns ``bitplane.run``'s stop code."""
+        stopped: int = bitplane.run(
+            decoding, self.bands, self.tree, top, mag, sign, nodemax, buf, st, self.ctx,
+            self.sig, self.sig_plane, self.low_plane, self.known, self.nodesig,
+        )  # fmt: skip
+        return stopped
 
 
 def _code(
@@ -314,10 +334,7 @@ def _code(
     st = bitplane.new_state(budget)
     stopped = bitplane.LAYOUT_ERROR
     if bitplane.node_maxima(bands, coder.tree, mag, nodemax):
-        stopped = bitplane.run(
-            False, bands, coder.tree, info.top, mag, sign, nodemax, buf, st, coder.ctx,
-            coder.sig, coder.sig_plane, coder.low_plane, coder.known, coder.nodesig,
-        )  # fmt: skip
+        stopped = coder.run(False, info.top, mag, sign, nodemax, buf, st)
     if stopped == bitplane.LAYOUT_ERROR:
         raise EncodeError(f"no subband layout for {info.width}x{info.height}", field="levels")
     if stopped == -1:
@@ -345,10 +362,7 @@ def decode(data: bytes, *, max_size: tuple[int, int] = MAX_SIZE) -> np.ndarray:
         st = bitplane.new_state(payload.size)
         bitplane.start_decoder(st, payload)
         dummy = np.zeros(1, np.int64)
-        stopped = bitplane.run(
-            True, bands, coder.tree, info.top, dummy, sign, dummy, payload, st, coder.ctx,
-            coder.sig, coder.sig_plane, coder.low_plane, coder.known, coder.nodesig,
-        )  # fmt: skip
+        stopped = coder.run(True, info.top, dummy, sign, dummy, payload, st)
         if stopped == bitplane.LAYOUT_ERROR:
             raise DecodeError(f"no subband layout for {info.width}x{info.height}", field="levels")
     values = bitplane.reconstruct(coder.sig, sign, coder.sig_plane, coder.low_plane, coder.known)

@@ -193,56 +193,70 @@ def _like(decoded: Image, original: Image) -> Image:
     return decoded
 
 
+def _cv2_peer(
+    name: str, description: str, ext: str, param: str, low: int, high: int, *extra: int
+) -> Peer:
+    """An OpenCV peer: written as ``ext`` with ``param`` as its integer knob (and
+    ``extra`` flags), read back by ``imdecode``, available when the build writes ``ext``."""
+    return Peer(
+        name=name,
+        description=description,
+        low=low,
+        high=high,
+        integer=True,
+        encode=_cv2_encoder(ext, param, *extra),
+        decode=_cv2_decode,
+        unavailable_reason=_cv2_reason(ext, param),
+    )
+
+
 #: Every peer, strongest at these budgets first (anchor table 4.3).
 PEERS: dict[str, Peer] = {
-    "j2k": Peer(
-        name="j2k",
-        description="JPEG 2000 raw codestream (OpenJPEG via glymur), 9/7, fine rate control",
-        low=-10.0,
-        high=3.0,
-        integer=False,
-        encode=_j2k_encode,
-        decode=_j2k_decode,
-        unavailable_reason=_glymur_reason,
-    ),
-    "jp2": Peer(
-        name="jp2",
-        description="JPEG 2000 JP2 file (OpenCV), IMWRITE_JPEG2000_COMPRESSION_X1000 1..1000",
-        low=1,
-        high=1000,
-        integer=True,
-        encode=_cv2_encoder(".jp2", "IMWRITE_JPEG2000_COMPRESSION_X1000"),
-        decode=_cv2_decode,
-        unavailable_reason=_cv2_reason(".jp2", "IMWRITE_JPEG2000_COMPRESSION_X1000"),
-    ),
-    "jpeg": Peer(
-        name="jpeg",
-        description="baseline JPEG (OpenCV, libjpeg-turbo), quality 1..100, optimised Huffman",
-        low=1,
-        high=100,
-        integer=True,
-        encode=_cv2_encoder(".jpg", "IMWRITE_JPEG_QUALITY", cv2.IMWRITE_JPEG_OPTIMIZE, 1),
-        decode=_cv2_decode,
-        unavailable_reason=_cv2_reason(".jpg", "IMWRITE_JPEG_QUALITY"),
-    ),
-    "webp": Peer(
-        name="webp",
-        description="lossy WebP (OpenCV), quality 1..100; always carries chroma",
-        low=1,
-        high=100,
-        integer=True,
-        encode=_cv2_encoder(".webp", "IMWRITE_WEBP_QUALITY"),
-        decode=_cv2_decode,
-        unavailable_reason=_cv2_reason(".webp", "IMWRITE_WEBP_QUALITY"),
-    ),
-    "avif": Peer(
-        name="avif",
-        description="AVIF (OpenCV, libavif), quality 0..100",
-        low=0,
-        high=100,
-        integer=True,
-        encode=_cv2_encoder(".avif", "IMWRITE_AVIF_QUALITY"),
-        decode=_cv2_decode,
-        unavailable_reason=_cv2_reason(".avif", "IMWRITE_AVIF_QUALITY"),
-    ),
+    peer.name: peer
+    for peer in (
+        Peer(
+            name="j2k",
+            description="JPEG 2000 raw codestream (OpenJPEG via glymur), 9/7, fine rate control",
+            low=-10.0,
+            high=3.0,
+            integer=False,
+            encode=_j2k_encode,
+            decode=_j2k_decode,
+            unavailable_reason=_glymur_reason,
+        ),
+        _cv2_peer(
+            "jp2",
+            "JPEG 2000 JP2 file (OpenCV), IMWRITE_JPEG2000_COMPRESSION_X1000 1..1000",
+            ".jp2",
+            "IMWRITE_JPEG2000_COMPRESSION_X1000",
+            1,
+            1000,
+        ),
+        _cv2_peer(
+            "jpeg",
+            "baseline JPEG (OpenCV, libjpeg-turbo), quality 1..100, optimised Huffman",
+            ".jpg",
+            "IMWRITE_JPEG_QUALITY",
+            1,
+            100,
+            cv2.IMWRITE_JPEG_OPTIMIZE,
+            1,
+        ),
+        _cv2_peer(
+            "webp",
+            "lossy WebP (OpenCV), quality 1..100; always carries chroma",
+            ".webp",
+            "IMWRITE_WEBP_QUALITY",
+            1,
+            100,
+        ),
+        _cv2_peer(
+            "avif",
+            "AVIF (OpenCV, libavif), quality 0..100",
+            ".avif",
+            "IMWRITE_AVIF_QUALITY",
+            0,
+            100,
+        ),
+    )
 }

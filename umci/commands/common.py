@@ -15,11 +15,14 @@ import signal
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from umci import config
 from umci.errors import ConfigError
 from umci.runtime.zsession import DEFAULT_ENDPOINT
+
+if TYPE_CHECKING:
+    from umci.links.attachment import Attachment
 
 
 def scenario_argument(parser: argparse.ArgumentParser) -> None:
@@ -111,22 +114,24 @@ def node_on_link(scenario: config.Scenario, node: str, link_name: str) -> config
 def run_device(
     args: argparse.Namespace,
     title: str,
-    make: Callable[[Any, config.Scenario, config.Link], Any],
+    make: Callable[[Attachment, config.Scenario], Any],
     where: str = "",
 ) -> Any:
     """Run a plugin or emulator of one node's modem (:func:`device_arguments`) until SIGINT
     or SIGTERM.
 
-    ``make(session, scenario, link)`` builds it; it must have ``run(stop)``. Returns it,
-    stopped, for a last word.
+    ``make(at, scenario)`` builds it for ``at`` (the node on the link, on the session);
+    it must have ``run(stop)``. Returns it, stopped, for a last word.
     """
+    from umci.links.attachment import Attachment
+
     setup_logging()
     scenario = scenario_from_args(args)
     link = node_on_link(scenario, args.node, args.link)
     stop = stop_on_signals()
     session = client_session(args)
     try:
-        device = make(session, scenario, link)
+        device = make(Attachment(session, scenario.swarm, args.node, link.name), scenario)
         print(f"{title}: {args.node} on {args.link}{where}", flush=True)
         device.run(stop)
     finally:

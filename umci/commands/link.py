@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
+from typing import TYPE_CHECKING
 
 from umci import config
 from umci.commands.common import device_arguments, run_device
+
+if TYPE_CHECKING:
+    from umci.links.attachment import Attachment
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -73,9 +76,7 @@ def run_sim(args: argparse.Namespace) -> int:
     plugin = run_device(
         args,
         "umci link sim",
-        lambda session, scenario, link: SimLink(
-            session, scenario.swarm, args.node, link.name, scenario.modem_of(link.name)
-        ),
+        lambda at, scenario: SimLink(at, scenario.modem_of(at.link)),
     )
     print(f"umci link sim: stopped ({plugin.state()})", file=sys.stderr)
     return 0
@@ -85,11 +86,9 @@ def run_s100(args: argparse.Namespace) -> int:
     """Run an S100 plugin until stopped."""
     from umci.links.s100 import S100Link
 
-    def make(session: Any, scenario: config.Scenario, link: config.Link) -> S100Link:
-        model = scenario.modem_of(link.name)
-        return S100Link(session, scenario.swarm, args.node, link.name, args.port,
-                        model=model.link_model(), baud=args.baud,
-                        rtscts=args.rtscts)  # fmt: skip
+    def make(at: Attachment, scenario: config.Scenario) -> S100Link:
+        model = scenario.modem_of(at.link).link_model()
+        return S100Link(at, args.port, model=model, baud=args.baud, rtscts=args.rtscts)
 
     run_device(args, "umci link s100", make, f" through {args.port}")
     return 0
@@ -102,9 +101,7 @@ def run_s2cr(args: argparse.Namespace) -> int:
     run_device(
         args,
         "umci link s2cr",
-        lambda session, scenario, link: S2crLink(
-            session, scenario, args.node, link.name, args.port, baud=args.baud
-        ),
+        lambda at, scenario: S2crLink(at, scenario, args.port, baud=args.baud),
         f" through {args.port}",
     )
     return 0

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from umci import config
 from umci.commands.common import device_arguments, run_device
+
+if TYPE_CHECKING:
+    from umci.links.attachment import Attachment
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -50,9 +53,8 @@ def run_s100(args: argparse.Namespace) -> int:
     from umci.links.emulator import S100Emulator
     from umci.runtime.untrusted import max_transmission_bytes
 
-    def make(session: Any, scenario: config.Scenario, link: config.Link) -> S100Emulator:
-        most = max_transmission_bytes(scenario.modem_of(link.name))
-        return S100Emulator(session, scenario.swarm, args.node, link.name, args.pty, most)
+    def make(at: Attachment, scenario: config.Scenario) -> S100Emulator:
+        return S100Emulator(at, args.pty, max_transmission_bytes(scenario.modem_of(at.link)))
 
     run_device(args, "umci modem-emu s100", make, f" at {args.pty}")
     return 0
@@ -64,13 +66,15 @@ def run_s2cr(args: argparse.Namespace) -> int:
     from umci.links.s2cr import modem_address
     from umci.runtime.untrusted import max_transmission_bytes
 
-    def make(session: Any, scenario: config.Scenario, link: config.Link) -> S2crEmulator:
+    def make(at: Attachment, scenario: config.Scenario) -> S2crEmulator:
+        model = scenario.modem_of(at.link)
         return S2crEmulator(
-            session, scenario.swarm, args.node, link.name, args.pty,
-            max_transmission_bytes(scenario.modem_of(link.name)),
-            address=modem_address(scenario.node(args.node).address),
-            model=scenario.modem_of(link.name).link_model(),
-        )  # fmt: skip
+            at,
+            args.pty,
+            max_transmission_bytes(model),
+            address=modem_address(scenario.node(at.node).address),
+            model=model.link_model(),
+        )
 
     run_device(args, "umci modem-emu s2cr", make, f" at {args.pty}")
     return 0

@@ -141,9 +141,10 @@ def _modem(
     session: Any, stop: threading.Event, *, swarm: str, node: str, link: str,
     modem: config.ModemModel,
 ) -> None:  # fmt: skip
+    from umci.links.attachment import Attachment
     from umci.links.sim import SimLink
 
-    SimLink(session, swarm, node, link, modem).run(stop)
+    SimLink(Attachment(session, swarm, node, link), modem).run(stop)
 
 
 def _vehicle(

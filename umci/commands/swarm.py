@@ -109,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
     import tempfile
     import time
 
+    from umci.runtime.children import SwarmOptions
     from umci.runtime.processes import process_started
     from umci.runtime.swarm import Swarm
 
@@ -134,11 +135,10 @@ def run(args: argparse.Namespace) -> int:
         path,
         args.listen,
         logs,
-        emulated=args.modems == "emulated",
-        pack=packs,
+        SwarmOptions(
+            emulated=args.modems == "emulated", pack=packs, console=console, record=args.record
+        ),
         command_started=command_started,
-        console=console,
-        record=args.record,
     )
 
     def say(line: str) -> None:

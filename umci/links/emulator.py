@@ -30,7 +30,7 @@ from pathlib import Path
 
 import zenoh
 
-from umci import keys
+from umci.links.attachment import Attachment
 from umci.runtime.untrusted import DEVICE_HEADER_BYTES, Refusals
 from umci.stack.topology import LinkModel, airtime_s
 
@@ -53,10 +53,9 @@ class PtyModem(abc.ABC):
     removes its device.
     """
 
-    def __init__(
-        self, session: zenoh.Session, swarm: str, node: str, link: str, pty: Path, max_bytes: int
-    ):
-        """``max_bytes``: the largest transmission the modem takes."""
+    def __init__(self, at: Attachment, pty: Path, max_bytes: int):
+        """``at``: the node and link whose water the modem is on; ``max_bytes``: the
+        largest transmission the modem takes."""
         self.pty = pty
         self.max_bytes = max_bytes
         self.dropped = Refusals(log)
@@ -69,10 +68,8 @@ class PtyModem(abc.ABC):
         if pty.is_symlink() or pty.exists():
             pty.unlink()
         pty.symlink_to(os.ttyname(self._slave))
-        self._air = session.declare_publisher(keys.simnet_air(swarm, link, node))
-        self._heard = session.declare_subscriber(
-            keys.simnet_heard(swarm, link, node), self._on_heard
-        )
+        self._air = at.air()
+        self._heard = at.heard(self._on_heard)
         self._lock = threading.Lock()
 
     def _on_heard(self, sample: zenoh.Sample) -> None:
@@ -133,10 +130,8 @@ class PtyModem(abc.ABC):
 class S100Emulator(PtyModem):
     """One emulated S100 on a pty, for one node on one link."""
 
-    def __init__(
-        self, session: zenoh.Session, swarm: str, node: str, link: str, pty: Path, max_bytes: int
-    ):
-        super().__init__(session, swarm, node, link, pty, max_bytes)
+    def __init__(self, at: Attachment, pty: Path, max_bytes: int):
+        super().__init__(at, pty, max_bytes)
         self.packets_out = 0
         self.packets_in = 0
         self._pending = b""
@@ -193,10 +188,7 @@ class S2crEmulator(PtyModem):
 
     def __init__(
         self,
-        session: zenoh.Session,
-        swarm: str,
-        node: str,
-        link: str,
+        at: Attachment,
         pty: Path,
         max_bytes: int,
         *,
@@ -204,7 +196,7 @@ class S2crEmulator(PtyModem):
         model: LinkModel,
     ):
         """``model``: the modem's, whose bit rate keeps it busy while it sends."""
-        super().__init__(session, swarm, node, link, pty, max_bytes)
+        super().__init__(at, pty, max_bytes)
         self.address = address
         self.model = model
         self._busy_until = 0.0

@@ -24,8 +24,8 @@ import time
 from typing import Any
 
 import serial
-import zenoh
 
+from umci.links.attachment import Attachment
 from umci.links.notifications import NotificationFilter
 from umci.links.serial_plugin import SerialPlugin
 from umci.stack.deframer import Deframer
@@ -49,10 +49,7 @@ class S100Link(SerialPlugin):
 
     def __init__(
         self,
-        session: zenoh.Session,
-        swarm: str,
-        node: str,
-        link: str,
+        at: Attachment,
         port: str,
         *,
         model: LinkModel,
@@ -64,7 +61,7 @@ class S100Link(SerialPlugin):
         # one largest frame): the node's stack sizes every exchange to fit it.
         largest_frame = frame_format(Framing.UMCI).size(MAX_PAYLOAD)
         max_bytes = max(model.tx_fifo_bytes - len(TERMINATOR), largest_frame)
-        super().__init__(session, swarm, node, link, port, baud, max_bytes)
+        super().__init__(at, port, baud, max_bytes)
         self.model, self.rtscts = model, rtscts
         #: When the modem will have sent everything written so far (monotonic seconds).
         self._airing_until = 0.0

@@ -21,10 +21,10 @@ import time
 from typing import Any
 
 import serial
-import zenoh
 
 from umci.config import Scenario
 from umci.errors import DecodeError
+from umci.links.attachment import Attachment
 from umci.links.s2cr_at import BROADCAST, IM_MAX, Line, LineParser, Received, send_burst, send_im
 from umci.links.serial_plugin import SerialPlugin
 from umci.runtime.untrusted import max_transmission_bytes
@@ -52,18 +52,17 @@ class S2crLink(SerialPlugin):
 
     def __init__(
         self,
-        session: zenoh.Session,
+        at: Attachment,
         scenario: Scenario,
-        node: str,
-        link: str,
         port: str,
         *,
         baud: int = 19200,
     ):
-        max_bytes = max_transmission_bytes(scenario.modem_of(link))
-        super().__init__(session, scenario.swarm, node, link, port, baud, max_bytes)
-        self.address = modem_address(scenario.node(node).address)
-        self.routing = RoutingTable.from_topology(scenario.topology(), node)
+        """``scenario``: the one ``at`` is in, for the modem model and the routes."""
+        max_bytes = max_transmission_bytes(scenario.modem_of(at.link))
+        super().__init__(at, port, baud, max_bytes)
+        self.address = modem_address(scenario.node(at.node).address)
+        self.routing = RoutingTable.from_topology(scenario.topology(), at.node)
         self.last_error = ""
 
     def details(self) -> dict[str, Any]:

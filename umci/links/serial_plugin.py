@@ -28,7 +28,7 @@ from typing import Any
 import serial
 import zenoh
 
-from umci import keys
+from umci.links.attachment import Attachment
 from umci.runtime import messages
 from umci.runtime.untrusted import Refusals
 
@@ -49,17 +49,14 @@ class SerialPlugin(abc.ABC):
 
     def __init__(
         self,
-        session: zenoh.Session,
-        swarm: str,
-        node: str,
-        link: str,
+        at: Attachment,
         port: str,
         baud: int,
         max_bytes: int,
     ):
-        """``max_bytes``: the largest transmission the modem takes (a larger ``tx`` is
-        refused)."""
-        self.port_name, self.baud, self.link = port, baud, link
+        """``at``: the node and link whose GPLI keys the plugin serves; ``max_bytes``: the
+        largest transmission the modem takes (a larger ``tx`` is refused)."""
+        self.port_name, self.baud, self.link = port, baud, at.link
         self.max_bytes = max_bytes
         self.counts: Counter[str] = Counter()
         self.refused = Refusals(log)
@@ -68,11 +65,9 @@ class SerialPlugin(abc.ABC):
         self._lock = threading.Lock()
         #: The open port, while it is served.
         self._port: serial.Serial | None = None
-        self._rx = session.declare_publisher(keys.gpli_rx(swarm, node, link))
-        self._state_pub = session.declare_publisher(
-            keys.gpli_state(swarm, node, link), encoding=zenoh.Encoding(messages.MSGPACK)
-        )
-        self._tx = session.declare_subscriber(keys.gpli_tx(swarm, node, link), self._on_tx)
+        self._rx = at.rx()
+        self._state_pub = at.state()
+        self._tx = at.tx(self._on_tx)
 
     # --- to be given by each modem ------------------------------------------------------
 
@@ -92,9 +87,7 @@ class SerialPlugin(abc.ABC):
 
     def _on_tx(self, sample: zenoh.Sample) -> None:
         size = len(sample.payload)
-        if not 0 < size <= self.max_bytes:
-            kind = "tx_empty" if size == 0 else "tx_too_large"
-            self.refused.refuse(kind, f"a {size}-byte tx (the modem takes 1..{self.max_bytes})")
+        if not self.refused.within("tx", size, self.max_bytes, f"a {size}-byte tx"):
             return
         if self.state != "up":
             self._count("tx_dropped")

@@ -26,8 +26,9 @@ import zenoh
 
 from umci import keys
 from umci.config import ModemModel
+from umci.links.attachment import Attachment
 from umci.runtime import messages
-from umci.runtime.untrusted import DEVICE_HEADER_BYTES, Refusals, max_transmission_bytes
+from umci.runtime.untrusted import Refusals, max_air_bytes, max_transmission_bytes
 
 log = logging.getLogger(__name__)
 #: How often the state key is published.
@@ -37,26 +38,23 @@ STATE_INTERVAL_S = 1.0
 class SimLink:
     """Relays one node's GPLI of one link to and from the simulated water."""
 
-    def __init__(self, session: zenoh.Session, swarm: str, node: str, link: str, model: ModemModel):
-        self.session = session
-        self.node, self.link = node, link
+    def __init__(self, at: Attachment, model: ModemModel):
+        """``at``: the node and link whose GPLI keys and water the plugin relays between."""
+        self.node, self.link = at.node, at.link
         self.counts: Counter[str] = Counter()
         self.refused = Refusals(log)
-        #: The largest transmission the modem takes (and so the largest it can hear).
+        #: The largest transmission the modem takes.
         self.max_bytes = max_transmission_bytes(model)
+        #: The largest packet it can hear: a transmission behind a simulated modem's header.
+        self.max_heard = max_air_bytes(model)
         self._water_up = False
         self._lock = threading.Lock()
-        self._air = session.declare_publisher(keys.simnet_air(swarm, link, node))
-        self._rx = session.declare_publisher(keys.gpli_rx(swarm, node, link))
-        self._state = session.declare_publisher(
-            keys.gpli_state(swarm, node, link), encoding=zenoh.Encoding(messages.MSGPACK)
-        )
-        self._subscribers = [
-            session.declare_subscriber(keys.gpli_tx(swarm, node, link), self._on_tx),
-            session.declare_subscriber(keys.simnet_heard(swarm, link, node), self._on_heard),
-        ]
-        self._liveliness = session.liveliness().declare_subscriber(
-            keys.simnet_alive(swarm), self._on_service, history=True
+        self._air = at.air()
+        self._rx = at.rx()
+        self._state = at.state()
+        self._subscribers = [at.tx(self._on_tx), at.heard(self._on_heard)]
+        self._liveliness = at.session.liveliness().declare_subscriber(
+            keys.simnet_alive(at.swarm), self._on_service, history=True
         )
 
     @property
@@ -74,9 +72,7 @@ class SimLink:
 
     def _on_tx(self, sample: zenoh.Sample) -> None:
         size = len(sample.payload)
-        if not 0 < size <= self.max_bytes:
-            kind = "tx_empty" if size == 0 else "tx_too_large"
-            self.refused.refuse(kind, f"a {size}-byte tx (the modem takes 1..{self.max_bytes})")
+        if not self.refused.within("tx", size, self.max_bytes, f"a {size}-byte tx"):
             return
         if not self._water_up:
             with self._lock:
@@ -88,7 +84,7 @@ class SimLink:
 
     def _on_heard(self, sample: zenoh.Sample) -> None:
         size = len(sample.payload)
-        if size > self.max_bytes + DEVICE_HEADER_BYTES:
+        if size > self.max_heard:
             self.refused.refuse("heard_too_large", f"a {size}-byte reception")
             return
         self._rx.put(sample.payload.to_bytes())

@@ -39,13 +39,7 @@ from umci.errors import DecodeError
 from umci.models.channel import Channel
 from umci.runtime import messages
 from umci.runtime.clock import RealTimeClock
-from umci.runtime.untrusted import (
-    DEVICE_HEADER_BYTES,
-    POSE_MAX_BYTES,
-    Handoff,
-    Refusals,
-    max_transmission_bytes,
-)
+from umci.runtime.untrusted import POSE_MAX_BYTES, Handoff, Refusals, max_air_bytes
 from umci.simnet.report import direction_report
 from umci.stack.frame import Framing, encode_frame, split_packet
 from umci.stack.recovery import Position
@@ -80,9 +74,7 @@ class ChannelService:
         #: Per link, the largest packet a modem may put on its air.
         self.max_air: dict[str, int] = {}
         for name, model in modem_models(scenario, ber).items():
-            self.max_air[name] = (
-                max_transmission_bytes(scenario.modem_of(name)) + DEVICE_HEADER_BYTES
-            )
+            self.max_air[name] = max_air_bytes(scenario.modem_of(name))
             self.channels[name] = link_channel(
                 scenario,
                 name,
@@ -133,9 +125,7 @@ class ChannelService:
             self.refused.refuse("air_unknown", f"{key[:100]}: the node is not on the link")
             return
         size, most = len(sample.payload), self.max_air[channel.name]
-        if not 0 < size <= most:
-            kind = "air_empty" if size == 0 else "air_too_large"
-            self.refused.refuse(kind, f"{key}: a {size}-byte packet (the modem takes 1..{most})")
+        if not self.refused.within("air", size, most, f"{key}: a {size}-byte packet"):
             return
         self._handoff.submit(key, self._air, channel, parsed.node, sample.payload.to_bytes())
 

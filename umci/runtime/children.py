@@ -44,6 +44,22 @@ class Child:
     nice: int = 0
 
 
+@dataclass(frozen=True)
+class SwarmOptions:
+    """How a swarm runs, beyond its scenario: what decides which children it has."""
+
+    #: The real serial plugins on emulated modems (``umci modem-emu``) for every link
+    #: that has them, rather than simulated modems (``umci link sim``).
+    emulated: bool = False
+    #: Run the simulated modems in one process (``umci pack``), the simulated vehicles
+    #: in another and the nodes in ``pack`` (0: a process for each).
+    pack: int = 0
+    #: Where the operator console (``umci console``) listens; None: no console.
+    console: ConsoleAddress | None = None
+    #: The MCAP file a recorder (``umci record``) writes everything to; None: none.
+    record: Path | None = None
+
+
 def _deal(names: list[str], hands: int) -> list[list[str]]:
     """``names`` dealt in turn into at most ``hands`` groups of about the same size."""
     hands = max(1, min(hands, len(names)))
@@ -55,32 +71,27 @@ def swarm_children(
     config_path: Path,
     endpoint: str,
     log_dir: Path,
-    *,
-    emulated: bool = False,
-    pack: int = 0,
-    console: ConsoleAddress | None = None,
-    record: Path | None = None,
+    options: SwarmOptions,
 ) -> list[Child]:
-    """The children of ``scenario``'s swarm, the router first (see
-    :class:`umci.runtime.swarm.Swarm` for the options)."""
+    """The children of ``scenario``'s swarm, the router first."""
     umci = [sys.executable, "-m", "umci"]
     common = ["--config", str(config_path), "--connect", endpoint]
     children = [Child("router", [*umci, "router", "--listen", endpoint], log_dir / "router.log")]
-    if record is not None:  # right after the router: it hears the others start
+    if options.record is not None:  # right after the router: it hears the others start
         children.append(
             Child(
                 "recorder",
-                [*umci, "record", *common, "-o", str(record.resolve())],
+                [*umci, "record", *common, "-o", str(options.record.resolve())],
                 log_dir / "recorder.log",
             )
         )
     children.append(Child("simnet", [*umci, "simnet", *common], log_dir / "simnet.log"))
     packed: dict[str, list[str]] = {"--link": [], "--vehicle": []}
     for link in scenario.links:
-        device = _device(scenario, link.name) if emulated else "sim"
+        device = _device(scenario, link.name) if options.emulated else "sim"
         for node in link.nodes:
             where = ["--node", node, "--link", link.name]
-            if device == "sim" and pack:
+            if device == "sim" and options.pack:
                 packed["--link"].append(f"{link.name}/{node}")
                 continue
             if device != "sim":
@@ -102,7 +113,7 @@ def swarm_children(
             )
     for rov in scenario.rovs:
         if rov.vehicle is not None and rov.vehicle.simulated:
-            if pack:
+            if options.pack:
                 packed["--vehicle"].append(rov.name)
                 continue
             children.append(
@@ -121,8 +132,8 @@ def swarm_children(
     # A restarted ROV node resumes its order sequence from the state directory; the
     # nodes never compile the image coder (the warm-up child does, see start).
     state = ["--state-dir", str(log_dir / "state"), "--wait-for-coder"]
-    if pack:
-        for i, names in enumerate(_deal([n.name for n in scenario.nodes], pack), 1):
+    if options.pack:
+        for i, names in enumerate(_deal([n.name for n in scenario.nodes], options.pack), 1):
             members = [arg for name in names for arg in ("--node", name)]
             children.append(
                 Child(
@@ -140,13 +151,13 @@ def swarm_children(
                     log_dir / f"node-{spec.name}.log",
                 )
             )
-    if console is not None:
+    if options.console is not None:
         children.append(
             Child(
                 "console",
-                [*umci, "console", *common, "--listen", console.listen],
+                [*umci, "console", *common, "--listen", options.console.listen],
                 log_dir / "console.log",
-                env={TOKEN_ENV: console.token} if console.token else {},
+                env={TOKEN_ENV: options.console.token} if options.console.token else {},
                 nice=CONSOLE_NICE,
             )
         )

@@ -58,10 +58,9 @@ import zenoh
 
 from umci import keys
 from umci.config import Scenario
-from umci.console.address import ConsoleAddress
 from umci.errors import DecodeError, UmciError
 from umci.runtime import messages
-from umci.runtime.children import FIRST_BACKOFF_S, Child, swarm_children
+from umci.runtime.children import FIRST_BACKOFF_S, Child, SwarmOptions, swarm_children
 from umci.runtime.coder_warm_up import WARM_UP_NICE, CoderWarmUp
 from umci.runtime.processes import (
     KEEPER,
@@ -121,31 +120,19 @@ class Swarm:
         config_path: Path,
         endpoint: str,
         log_dir: Path,
+        options: SwarmOptions | None = None,
         *,
-        emulated: bool = False,
-        pack: int = 0,
         command_started: float | None = None,
-        console: ConsoleAddress | None = None,
-        record: Path | None = None,
     ):
-        """``pack``: run the simulated modems in one process (``umci pack``), the simulated
-        vehicles in another and the nodes in ``pack`` (0: a process for each).
+        """``options``: which children the swarm has (:class:`SwarmOptions`; default none
+        of them).
         ``command_started``: when the user's command began (monotonic; default now),
-        what the report's ``first_status_s`` and ``first_image_s`` count from.
-        ``console``: where the operator console (``umci console``) listens; None: none.
-        ``record``: the MCAP file a recorder (``umci record``) writes everything to."""
+        what the report's ``first_status_s`` and ``first_image_s`` count from."""
         self.scenario = scenario
         self.endpoint = endpoint
         self.log_dir = log_dir
         self.children = swarm_children(
-            scenario,
-            config_path,
-            endpoint,
-            log_dir,
-            emulated=emulated,
-            pack=pack,
-            console=console,
-            record=record,
+            scenario, config_path, endpoint, log_dir, options or SwarmOptions()
         )
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
         self.plugins: dict[str, dict[str, Any]] = {}
@@ -449,6 +436,7 @@ class Swarm:
                     seen.images,
                     seen.image_bytes,
                     traffic,
+                    undecodable=None,  # not on any key the swarm reads
                     first_image_s=(
                         None
                         if seen.first_image is None

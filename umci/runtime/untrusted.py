@@ -48,6 +48,13 @@ def max_transmission_bytes(model: ModemModel) -> int:
     return max(model.tx_fifo_bytes - model.terminator_bytes, largest_frame)
 
 
+def max_air_bytes(model: ModemModel) -> int:
+    """The largest packet on the air of a link of this model, and so the largest a
+    modem there can hear: one transmission behind a simulated modem's own header
+    (:data:`DEVICE_HEADER_BYTES`)."""
+    return max_transmission_bytes(model) + DEVICE_HEADER_BYTES
+
+
 class Refusals(Tally):
     """The inputs one process refused, by kind (:class:`~umci.stack.tally.Tally` on the
     monotonic clock: the first of a kind logged, then at most every ``interval_s``)."""
@@ -59,6 +66,19 @@ class Refusals(Tally):
         """Count one refused input of ``kind`` (a constant of the caller's) and log
         ``why`` unless this kind was logged lately (with ``error``'s traceback)."""
         self.add(kind, why, time.monotonic(), error=error)
+
+    def within(
+        self, kind: str, size: int, most: int, what: str, *, bound: str = "the modem takes"
+    ) -> bool:
+        """Whether an input of ``size`` bytes is within ``1..most``; if not, refuse it
+        as ``<kind>_empty`` or ``<kind>_too_large``, the log saying ``what`` it was and
+        whose ``bound`` it broke. Every transmission a process relays (``tx``, ``air``,
+        ``rx``) is checked by this one rule."""
+        if 0 < size <= most:
+            return True
+        too = "empty" if size == 0 else "too_large"
+        self.refuse(f"{kind}_{too}", f"{what} ({bound} 1..{most})")
+        return False
 
 
 class Handoff:

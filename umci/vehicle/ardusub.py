@@ -411,34 +411,39 @@ class ArduSub:
             return []
         out: list[Message] = []
         action = int(self.params["FS_PILOT_INPUT"])
-        last = self.last_pilot_input
-        if (
-            action != FS_DISABLED
-            and not self.pilot_failsafe
-            and last is not None
-            and now - last > self.params["FS_PILOT_TIMEOUT"]
-        ):
+        silent = self._silence(
+            action, self.pilot_failsafe, self.last_pilot_input, "FS_PILOT_TIMEOUT", now
+        )
+        if silent is not None:
             self.pilot_failsafe = True
-            log.warning("pilot-input failsafe: no MANUAL_CONTROL for %.1f s", now - last)
+            log.warning("pilot-input failsafe: no MANUAL_CONTROL for %.1f s", silent)
             out.append(_text(mavlink.MAV_SEVERITY_CRITICAL, "Lost manual control"))
             self.vehicle.effort = Effort()
             if action == FS_DISARM:
                 self._set_armed(False, now, "by the pilot-input failsafe")
         action = int(self.params["FS_GCS_ENABLE"])
-        last = self.last_gcs_heartbeat
-        if (
-            self.armed
-            and action != FS_DISABLED
-            and not self.gcs_failsafe
-            and last is not None
-            and now - last > self.params["FS_GCS_TIMEOUT"]
-        ):
+        silent = self._silence(
+            action, self.gcs_failsafe, self.last_gcs_heartbeat, "FS_GCS_TIMEOUT", now
+        )
+        if self.armed and silent is not None:
             self.gcs_failsafe = True
-            log.warning("GCS failsafe: no GCS heartbeat for %.1f s", now - last)
+            log.warning("GCS failsafe: no GCS heartbeat for %.1f s", silent)
             out.append(_text(mavlink.MAV_SEVERITY_CRITICAL, "Lost GCS heartbeat"))
             if action == FS_DISARM:
                 self._set_armed(False, now, "by the GCS failsafe")
         return out
+
+    def _silence(
+        self, action: int, tripped: bool, last: float | None, timeout: str, now: float
+    ) -> float | None:
+        """How long a failsafe's input has been silent, when that trips it: the failsafe
+        enabled (``action``), not ``tripped`` yet, its input heard once (``last``) and
+        silent for longer than the parameter ``timeout``; None otherwise. Both
+        failsafes (pilot input, GCS heartbeat) trip by this one rule."""
+        if action == FS_DISABLED or tripped or last is None:
+            return None
+        silent = now - last
+        return silent if silent > self.params[timeout] else None
 
     def heartbeat(self) -> Message:
         """HEARTBEAT: a submarine on ArduPilot, its mode and whether it is armed."""

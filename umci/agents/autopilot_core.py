@@ -25,6 +25,10 @@ messages to send, :meth:`~AutopilotCore.next_timer` says when the next one is du
 and the orders (:meth:`~AutopilotCore.teleop`, :meth:`~AutopilotCore.go_to`, ...)
 change state and queue what they must say for the next of those two calls. No
 sockets, no tasks, no clock: :mod:`umci.agents.autopilot` runs it on a connection.
+
+About 500 lines in one module on purpose: one machine whose handlers share the
+wanted mode, the target and the link's health; arming, the vehicle's state and the
+GPS feed are already modules of their own.
 """
 
 from __future__ import annotations

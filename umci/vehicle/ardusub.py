@@ -11,6 +11,10 @@ touches a socket, every rule can be tested by handing it pymavlink message objec
 
 Where the simulation differs from ArduSub (it always knows its position, ACRO flies as
 MANUAL in four axes, joystick buttons are not mapped) ``docs/vehicle.md`` says so.
+
+About 500 lines in one module on purpose: one machine whose message handlers share
+its mode, arming and failsafe state; its tables and conventions are elsewhere
+(:mod:`umci.vehicle.params`, :mod:`umci.vehicle.ardusub_conventions`).
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ ROV core, on one link and on many.
 from __future__ import annotations
 
 import functools
+import subprocess
+import sys
 from collections.abc import Sequence
 
 import pytest
@@ -105,3 +107,15 @@ def _nowhere(link: str, frames: Sequence[bytes]) -> None:
 
 def _ignore(name: str, events: list[OperatorEvent]) -> None:
     """Events nobody counts."""
+
+
+def test_the_operators_process_loads_no_camera_and_no_image_coder() -> None:
+    """The operator node is built by the same assembly as a ROV, but a ROV's core
+    (numpy, OpenCV, DEBT's numba kernels, ~90 MB) must stay out of its process: its
+    images are decoded by its image worker."""
+    heavy = ("numba", "numpy", "cv2", "scipy")
+    probe = "import sys, umci.cli, umci.agents.operator; print([m for m in %r if m in sys.modules])"
+    result = subprocess.run(
+        [sys.executable, "-c", probe % (heavy,)], capture_output=True, text=True, check=True
+    )
+    assert result.stdout.strip() == "[]"

@@ -12,11 +12,10 @@ multi-hop TDMA.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from umci.assembly.medium import FixedCycle, Medium, OneLinkRov, Stacked, StackedRov, Transmit
 from umci.assembly.params import fixed_cycle, operator_link, operator_params, rov_params
-from umci.assembly.rov_core import Log, OnOffer, Pilot, RovCore
-from umci.camera import Camera
 from umci.config import Node
 from umci.stack.clock import Clock
 from umci.stack.cycle import Events, OperatorCycle
@@ -24,6 +23,10 @@ from umci.stack.frame import Frame
 from umci.stack.operator_session import OperatorSession
 from umci.stack.plan import Plan
 from umci.stack.poller import OperatorPoller, Sent
+
+if TYPE_CHECKING:  # the operator's process never loads the camera and the image coder
+    from umci.assembly.rov_core import Log, OnOffer, Pilot, RovCore
+    from umci.camera import Camera
 
 Heard = Callable[[bytes], None]
 """``heard(pdu)``: an operator PDU reached the ROV, before its session takes it."""
@@ -102,6 +105,7 @@ def rov_node(
     """The ROV ``spec`` of ``plan``'s scenario; ``camera``, ``pilot``, ``sequence`` and
     ``on_offer`` as :class:`~umci.assembly.rov_core.RovCore` takes them (the built-in
     models unless given). ``heard(pdu)``: told each operator PDU before the core gets it."""
+    from umci.assembly.rov_core import RovCore  # numpy, OpenCV, DEBT: a ROV's alone
 
     def deliver(payloads: list[bytes]) -> None:
         if heard is not None:

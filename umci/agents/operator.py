@@ -176,11 +176,14 @@ class OperatorAgent:
 
     def _put_image(self, image: Image, png: bytes | None) -> None:
         """Publish ``image`` (from the loop or the renderer's thread: a Zenoh session is
-        thread-safe)."""
+        thread-safe). Blocking, not dropping, under congestion: a PNG is up to megabytes
+        in many fragments, and with Zenoh's default (drop) a 2 MB one put while
+        statuses flowed on a loaded machine never reached its subscriber, in 2 of 6 tries."""
         self.session.put(
             keys.rov_image(self.swarm, image.addr),
             messages.pack(image_payload(image.sequence, image.complete, image.data, png)),
             encoding=zenoh.Encoding(messages.MSGPACK),
+            congestion_control=zenoh.CongestionControl.BLOCK,
         )
 
     # --- what clients ask ----------------------------------------------------------------

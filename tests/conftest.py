@@ -1,4 +1,5 @@
-"""Shared fixtures: a real Zenoh router on a loopback port."""
+"""Shared fixtures (a real Zenoh router on a loopback port), and how the suite is split
+between its two workers (pytest-xdist, ``-n 2 --dist loadgroup`` in pyproject.toml)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,20 @@ from collections.abc import Iterator
 
 import pytest
 import zenoh
+
+#: Modules whose tests all run in the real-time group: they hold numba's compile lock
+#: (which every process loading DEBT's kernels waits on) or time what other processes do.
+SERIAL_MODULES = {"test_cold_start.py"}
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the groups
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The real-time tests form one group, run one at a time on one worker, so that no
+    two swarms share the two cores; the other worker takes every other module whole
+    (a module's fixtures are then built once)."""
+    for item in items:
+        serial = item.get_closest_marker("realtime") or item.path.name in SERIAL_MODULES
+        item.add_marker(pytest.mark.xdist_group("realtime" if serial else item.path.stem))
 
 
 def free_port() -> int:

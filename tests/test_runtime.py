@@ -537,7 +537,9 @@ def _screenshot_console(url: str, names: set[str], path: Path) -> None:
         rovs = console_fleet(url).get("rovs", {})
         return bool(rovs) and all((rov["status"] or {}).get("ready") for rov in rovs.values())
 
-    assert wait_for(every_rov_heard, timeout=60, every=0.5)
+    # A hang guard, not a speed figure (bench/fleet_realtime.py times it): the deep
+    # ROVs are first heard 10-20 s in on an idle machine, later beside other work.
+    assert wait_for(every_rov_heard, timeout=120, every=0.5)
     with chromium() as browser:
         page = open_console(browser, url)
         for name in names:

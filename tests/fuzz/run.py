@@ -195,6 +195,7 @@ def _atheris_child(args: argparse.Namespace) -> None:
 
     with atheris.instrument_imports(include=["umci"], exclude=NUMBA_MODULES):
         from tests.fuzz import targets
+    targets.prepare(args.target)
 
     def one_input(data: bytes) -> None:
         try:
@@ -297,6 +298,7 @@ def mutate(data: bytes, pool: Sequence[bytes], rng: random.Random, max_len: int)
 def _mutate_child(args: argparse.Namespace) -> int:
     from tests.fuzz import targets
 
+    targets.prepare(args.target)
     rng = random.Random(args.seed)
     max_len = MAX_LEN.get(args.target, DEFAULT_MAX_LEN)
     seeds = sorted(args.corpus.iterdir()) if args.corpus.is_dir() else []

@@ -101,6 +101,17 @@ def _target(
     return register
 
 
+def prepare(name: str) -> None:
+    """What target ``name`` loads before its first input: DEBT's kernels, which numba
+    loads from its cache (or compiles, waiting for another process's compile) in up to
+    tens of seconds, a time libFuzzer would otherwise blame on the first input (a
+    21-second "slow unit" while another process compiled them)."""
+    if name == DEBT_TARGET:
+        from umci.codecs import debt as debt_codec
+
+        debt_codec.warm_up()
+
+
 def run_one(name: str, data: bytes) -> None:
     """Run target ``name`` on ``data``: its refusal passes, anything else propagates."""
     fn, refusals = TARGETS[name]

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import stat
+from pathlib import Path
 
 import pytest
 
 from tests.helpers import MOVE_PDU_JSON, run_umci
 from umci import __version__
+from umci.stack.crc import crc16_bytes
 
 STATUS_HEX = "897B00D3FFFA00877FEC0180"
 STATUS_JSON = {
@@ -231,3 +234,86 @@ def test_decoding_nothing_is_an_error(args: tuple[str, ...], stdin: str) -> None
     assert out.stdout == ""
     assert out.stderr.startswith("umci frame: error: HEX: ")
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+#: docs/security.md's worked example: key 00..1f, the Move above from 0 to 3 at counter 300.
+SEALED_300 = "55030b00810aec0005812cd77f0f6e85"
+
+
+def test_keygen_writes_a_private_key_once(tmp_path: Path) -> None:
+    key = tmp_path / "swarm.key"
+    made = run_umci("frame", "keygen", str(key))
+    assert made.returncode == 0, made.stderr
+    assert stat.S_IMODE(key.stat().st_mode) == 0o600
+    assert len(bytes.fromhex(key.read_text().strip())) == 32
+    again = run_umci("frame", "keygen", str(key))
+    assert again.returncode == 2
+    assert "never overwritten" in again.stderr
+    other = tmp_path / "other.key"
+    assert run_umci("frame", "keygen", str(other)).returncode == 0
+    assert other.read_text() != key.read_text()
+
+
+def _vector_key(tmp_path: Path, mode: int = 0o600) -> str:
+    key = tmp_path / "vector.key"
+    key.write_text(bytes(range(32)).hex() + "\n")
+    key.chmod(mode)
+    return str(key)
+
+
+def test_decode_shows_the_trailer_and_the_verdict(tmp_path: Path) -> None:
+    key = _vector_key(tmp_path)
+    # One changed tag bit, the CRC made right: the tag is bad whatever the floor.
+    forged = bytearray(bytes.fromhex(SEALED_300))
+    forged[12] ^= 1
+    forged[-2:] = crc16_bytes(bytes(forged[1:-2]))
+    out = run_umci(
+        "frame",
+        "decode",
+        "-",
+        "--key",
+        key,
+        "--floor",
+        "299",
+        stdin=f"{SEALED_300}\n{forged.hex()}",
+    )
+    assert out.returncode == 0, out.stderr
+    good, bad = (json.loads(line) for line in out.stdout.splitlines())
+    assert good["length"] == 11
+    assert good["pdu"] == MOVE_PDU_JSON
+    assert good["auth"] == {
+        "ctr": 44,
+        "tag": "d77f0f",
+        "counter": 300,
+        "tag_ok": True,
+        "verdict": "accepted",
+    }
+    assert (bad["auth"]["tag_ok"], bad["auth"]["verdict"]) == (False, "tag")
+    # A receiver that accepted 300 already calls it a replay; one far behind, a gap.
+    assert decode(SEALED_300, "--key", key, "--floor", "300")["auth"]["verdict"] == "replay"
+    fresh = decode(SEALED_300, "--key", key)["auth"]
+    assert (fresh["counter"], fresh["tag_ok"], fresh["verdict"]) == (300, True, "tag")
+
+
+def test_encode_seals_and_decode_encode_gives_the_bytes_back(tmp_path: Path) -> None:
+    key = _vector_key(tmp_path)
+    decoded = run_umci("frame", "decode", SEALED_300, "--key", key)
+    encoded = run_umci("frame", "encode", "--key", key, stdin=decoded.stdout)
+    assert encoded.returncode == 0, encoded.stderr
+    assert encoded.stdout.strip() == SEALED_300
+
+
+def test_key_errors_are_one_line(tmp_path: Path) -> None:
+    shared = _vector_key(tmp_path, 0o644)
+    out = run_umci("frame", "decode", SEALED_300, "--key", shared)
+    assert out.returncode == 2
+    assert "chmod 600" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    key = _vector_key(tmp_path)
+    paper = run_umci("frame", "decode", "55070081 0AEC0005 8162AA", "--key", key,
+                     "--framing", "paper")  # fmt: skip
+    assert paper.returncode == 2
+    assert "carries no tag" in paper.stderr
+    bad = run_umci("frame", "decode", SEALED_300, "--key", key, "--tag-bytes", "1")
+    assert bad.returncode == 2
+    assert "tag_bytes" in bad.stderr

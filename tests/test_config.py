@@ -753,3 +753,83 @@ def test_a_scenario_copied_with_other_modems_builds_its_own_topology() -> None:
     assert murky.topology().link("vlc1").model.effective_max_range_m == pytest.approx(clear / 10)
     assert scenario.topology().link("vlc1").model.effective_max_range_m == clear
     assert scenario == config.load_packaged("twinbot")
+
+
+# --- frame authentication (security:) ----------------------------------------------------
+
+
+def _secured_merbots(tmp_path: Path, block: str, key: bytes | None = bytes(range(32))) -> Path:
+    """deploy/merbots.yaml with ``block`` as its ``security:``, and ``key`` in
+    ``frames.key`` beside it (owner-readable only) unless None."""
+    from umci.config.security import write_key_file
+
+    if key is not None:
+        write_key_file(tmp_path / "frames.key", key)
+    text = (ROOT / "deploy" / "merbots.yaml").read_text() + f"\nsecurity: {block}\n"
+    path = tmp_path / "merbots.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_a_security_block_reads_its_key_file_beside_the_scenario(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(ROOT)  # not the scenario's directory: the key is found beside it
+    path = _secured_merbots(tmp_path, "{key_file: frames.key, tag_bytes: 4, counter_bytes: 2}")
+    scenario = config.load_scenario(path)
+    auth = scenario.topology().auth
+    assert auth is not None
+    assert (auth.key, auth.tag_bytes, auth.counter_bytes) == (bytes(range(32)), 4, 2)
+    assert auth.trailer_bytes == 6
+    assert "frames.key" in config.dump_scenario(scenario)
+    assert bytes(range(32)).hex() not in config.dump_scenario(scenario)
+    assert config.load_packaged("merbots").topology().auth is None
+
+
+@pytest.mark.parametrize(
+    ("block", "key", "needles"),
+    [
+        ("{key_file: missing.key}", None, ["missing.key", "no such key file"]),
+        ("{key_file: frames.key}", bytes(8), ["frames.key", "8-byte key", "16..32 bytes"]),
+        (
+            "{key_file: frames.key, key: 00112233445566778899aabbccddeeff}",
+            None,
+            ["security.key", "never holds the key itself", "key_file"],
+        ),
+        ("{key_file: frames.key, links: {rf0: {key_file: rf0.key}}}", None, ["one key per swarm"]),
+        (
+            "{key_file: frames.key, tag_bytes: 1}",
+            bytes(32),
+            ["tag_bytes", "greater than or equal to 2"],
+        ),
+    ],
+)
+def test_security_mistakes_are_refused_with_what_to_do(
+    tmp_path: Path, block: str, key: bytes | None, needles: list[str]
+) -> None:
+    path = _secured_merbots(tmp_path, block, key)
+    with pytest.raises(ConfigError) as caught:
+        config.load_scenario(path)
+    for needle in needles:
+        assert needle in str(caught.value)
+
+
+def test_a_key_file_others_may_read_or_not_in_hex_is_refused(tmp_path: Path) -> None:
+    path = _secured_merbots(tmp_path, "{key_file: frames.key}")
+    (tmp_path / "frames.key").chmod(0o644)
+    with pytest.raises(ConfigError, match="others may read the key"):
+        config.load_scenario(path)
+    (tmp_path / "frames.key").write_text("not a key at all\n")
+    (tmp_path / "frames.key").chmod(0o600)
+    with pytest.raises(ConfigError, match="not a key in hex"):
+        config.load_scenario(path)
+
+
+def test_the_paper_profile_refuses_an_authenticated_scenario(tmp_path: Path) -> None:
+    from umci.stack.plan import Plan
+    from umci.stack.profile import DEFAULT, PAPER
+
+    topology = config.load_scenario(_secured_merbots(tmp_path, "{key_file: frames.key}")).topology()
+    with pytest.raises(ConfigError, match="paper profile's frames carry no addresses"):
+        Plan(topology, PAPER)
+    assert Plan(topology, DEFAULT).profile.trailer_bytes == 4

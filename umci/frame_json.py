@@ -11,6 +11,19 @@ The object names are part of UMCI's interface (scripts parse them)::
 The ``dcmac`` framing (the original multi-node MAC, :mod:`umci.stack.dcmac`) has a
 ``"mac"`` object instead of a PDU: ``{"type": "rts", "ack_mask": 0, "size_bytes": 58}``.
 
+Given the swarm key (``auth``), a ``umci`` frame's payload is ``PDU ‖ CTR ‖ TAG``
+(:mod:`umci.stack.frame_auth`): the PDU is decoded without the trailer, ``length``
+is still the frame's ``LEN``, and an ``"auth"`` object shows the trailer and what a
+receiver whose highest accepted counter of the pair is ``floor`` would decide::
+
+    "auth": {"ctr": 44, "tag": "d77f0f", "counter": 300, "tag_ok": true,
+             "verdict": "accepted"}
+
+``counter`` is the full counter rebuilt from ``ctr``: where the tag matches among the
+candidates a receiver tries (``tag_ok``), else the nearest; ``verdict`` is one of
+:class:`~umci.stack.frame_auth.Verdict`'s values (a frame past a long gap has a good
+tag and still the verdict ``tag``: a receiver accepts only the frame after it).
+
 Single header bits (EISN, IC, OID, CLO, PP, FT, LT, ISN, CI, EOID, poll echo) are 0/1; flags with a
 meaning of their own (arm, mono, ready, ...) are booleans. Only the ``umci`` and
 ``dcmac`` framings have ``src``/``dst``. A frame with no payload (a bare poll) has
@@ -28,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import hmac
 from dataclasses import MISSING
 from typing import Annotated, Any, Literal, Union
 
@@ -38,6 +52,17 @@ from umci.stack.bits import Field as TableField
 from umci.stack.bits import Form, Layout
 from umci.stack.dcmac import DcMacFrame, DcMacType, encode_dcmac, inspect_dcmac
 from umci.stack.frame import OPERATOR_ADDRESS, Frame, Framing, encode_frame, inspect_frame
+from umci.stack.frame_auth import (
+    COUNTER_LIMIT,
+    MAX_GAP_CANDIDATES,
+    REPLAY_LOOKBACK,
+    AuthParams,
+    FrameAuth,
+    Verdict,
+    mac_tag,
+    reconstruct_counter,
+    split_trailer,
+)
 from umci.stack.operator_pdu import (
     IMAGE_FLAGS,
     ORDER_CONTROL,
@@ -166,13 +191,54 @@ def dcmac_to_json(data: bytes) -> dict[str, Any]:
     }
 
 
-def frame_to_json(data: bytes, framing: str = "auto", direction: str = "auto") -> dict[str, Any]:
-    """Describe one frame; DecodeError only when ``data`` is not a frame at all.
+def auth_to_json(params: AuthParams, frame: Frame, floor: int | None) -> dict[str, Any]:
+    """The trailer of a sealed ``umci`` frame, the counter at which its tag matches (among
+    the candidates a receiver tries), and the verdict of a receiver at ``floor`` (None:
+    one that has accepted nothing of the pair)."""
+    parts = split_trailer(params, frame.payload)
+    if parts is None or frame.src is None or frame.dst is None:
+        return {"verdict": Verdict.SHORT.value}
+    pdu, low, tag = parts
+    pair = (frame.src, frame.dst)
+    first = reconstruct_counter(params, low, -1 if floor is None else floor)
+    candidates = (
+        first + k * params.counter_modulus for k in range(-REPLAY_LOOKBACK, MAX_GAP_CANDIDATES + 1)
+    )
+    matched = next(
+        (
+            c
+            for c in candidates
+            if 0 <= c < COUNTER_LIMIT and hmac.compare_digest(mac_tag(params, *pair, pdu, c), tag)
+        ),
+        None,
+    )
+    receiver = FrameAuth(params, receive_floors=None if floor is None else {pair: floor})
+    return {
+        "ctr": low,
+        "tag": tag.hex(),
+        "counter": first if matched is None else matched,
+        "tag_ok": matched is not None,
+        "verdict": receiver.open(frame)[1].value,
+    }
+
+
+def frame_to_json(
+    data: bytes,
+    framing: str = "auto",
+    direction: str = "auto",
+    auth: AuthParams | None = None,
+    floor: int | None = None,
+) -> dict[str, Any]:
+    """Describe one frame; DecodeError only when ``data`` is not a frame at all, or
+    when ``auth`` is given and it is not a ``umci`` frame (only they carry a tag).
 
     ``framing`` is ``umci``, ``paper``, ``waframe``, ``dcmac``, or ``auto``: the
     first whose CRC matches, trying DcMac last (it is only in captures of the original).
+    ``auth`` and ``floor``: see the module's docstring.
     """
     data = bytes(data)
+    if auth is not None and framing == "auto":
+        framing = Framing.UMCI.value
     if framing == "dcmac":
         return dcmac_to_json(data)
     try:
@@ -194,6 +260,12 @@ def frame_to_json(data: bytes, framing: str = "auto", direction: str = "auto") -
     if frame.src is not None:
         out.update(src=frame.src, dst=frame.dst)
     out.update(length=len(frame.payload), crc_ok=crc_ok)
+    if auth is not None:
+        if found is not Framing.UMCI:
+            raise DecodeError(f"a {found.value} frame carries no tag", field="framing")
+        out["auth"] = auth_to_json(auth, frame, floor)
+        parts = split_trailer(auth, frame.payload)
+        frame = Frame(b"" if parts is None else parts[0], frame.src, frame.dst)
     directions = _guess_direction(frame) if direction == "auto" else [Direction(direction)]
     out["direction"] = directions[0].value
     out["pdu"] = None
@@ -312,6 +384,17 @@ class _MacJ(_Strict):
     payload_hex: str = ""
 
 
+class _AuthJ(_Strict):
+    """The ``auth`` object of a decode: only ``counter`` is read back (the rest is
+    recomputed when the frame is sealed again)."""
+
+    ctr: int | None = None
+    tag: str | None = None
+    counter: Annotated[int, Field(ge=0, lt=COUNTER_LIMIT)] = 0
+    tag_ok: bool | None = None
+    verdict: str | None = None
+
+
 class _FrameJ(_Strict):
     framing: Literal["umci", "paper", "waframe", "dcmac"] = "umci"
     src: int | None = None
@@ -322,6 +405,7 @@ class _FrameJ(_Strict):
     pdu: dict[str, Any] | None = None
     mac: _MacJ | None = None
     error: str | None = None
+    auth: _AuthJ | None = None
 
 
 def _hex(text: str, field: str) -> bytes:
@@ -381,12 +465,13 @@ def _pydantic_message(exc: ValidationError) -> str:
     return "; ".join(parts)
 
 
-def frame_from_json(obj: Any) -> bytes:
+def frame_from_json(obj: Any, auth: AuthParams | None = None) -> bytes:
     """The frame bytes an object of :func:`frame_to_json`'s shape describes.
 
     ``length`` and ``crc_ok`` may be present (output of a decode): a ``length`` that
     does not match the payload is an error, ``crc_ok`` is ignored (the CRC written is
-    always right). EncodeError names what is wrong.
+    always right). Given ``auth``, the frame is sealed at the ``auth`` object's
+    ``counter`` (0 when absent). EncodeError names what is wrong.
     """
     try:
         frame_j = _FrameJ.model_validate(obj)
@@ -395,8 +480,16 @@ def frame_from_json(obj: Any) -> bytes:
         payload = b"" if frame_j.pdu is None else _payload_from_json(frame_j.pdu, frame_j.direction)
     except ValidationError as exc:
         raise EncodeError(_pydantic_message(exc)) from None
-    if frame_j.length is not None and frame_j.length != len(payload):
+    frame = Frame(payload, frame_j.src, frame_j.dst)
+    if auth is not None:
+        if frame_j.framing != Framing.UMCI.value or frame.src is None or frame.dst is None:
+            raise EncodeError("only umci frames (with src and dst) carry a tag", field="framing")
+        counter = 0 if frame_j.auth is None else frame_j.auth.counter
+        sender = FrameAuth(auth, send_counters={(frame.src, frame.dst): counter})
+        frame = sender.seal(frame)
+    if frame_j.length is not None and frame_j.length != len(frame.payload):
         raise EncodeError(
-            f"{frame_j.length} does not match the {len(payload)}-byte PDU", field="length"
+            f"{frame_j.length} does not match the {len(frame.payload)}-byte payload",
+            field="length",
         )
-    return encode_frame(Frame(payload, frame_j.src, frame_j.dst), frame_j.framing)
+    return encode_frame(frame, frame_j.framing)

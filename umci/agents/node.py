@@ -16,26 +16,44 @@ that comes while :data:`~umci.runtime.untrusted.BACKLOG` others still wait for t
 loop, or whose handling raises (the stack and the agents decode untrusted bytes);
 each is counted by kind in :attr:`NodeLinks.refused` (``rx_empty``,
 ``rx_too_large``, ``backlog``, ``failed``) and logged once per kind every few seconds.
+When the swarm authenticates its frames, each frame of a sample that frame
+authentication refuses (the medium's :attr:`~umci.assembly.medium.Medium.verdicts`)
+is counted there too, as ``auth_<cause>`` (``auth_tag``, ``auth_replay``, ...), and
+:meth:`NodeLinks.auth_counts` says every verdict per link.
 """
 
 from __future__ import annotations
 
 import functools
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 import zenoh
 
 from umci import keys
-from umci.assembly.medium import Medium
+from umci.agents.frame_counters import CounterFile
+from umci.assembly.medium import Medium, auth_figures
 from umci.config import Scenario
 from umci.runtime.clock import RealTimeClock
 from umci.runtime.untrusted import Handoff, Refusals, max_air_bytes
+from umci.stack.frame_auth import Verdict
+from umci.stack.plan import Plan
 
 log = logging.getLogger(__name__)
 
 Restarted = Callable[[str], None]
 """``restarted(node)``: another node (re)started (see :class:`NodeLinks`)."""
+
+
+def counter_file(state_dir: Path | None, plan: Plan, name: str) -> CounterFile | None:
+    """Where node ``name`` keeps its frame counters across restarts, when the swarm
+    authenticates its frames and the node has a state directory (None otherwise)."""
+    auth = plan.topology.auth
+    if state_dir is None or auth is None:
+        return None
+    return CounterFile(state_dir, plan.topology.swarm, name, auth.key_id)
 
 
 class LinkTx:
@@ -142,7 +160,25 @@ class NodeLinks:
             self.stack.slave_restarted(address)
 
     def _received(self, link: str, packet: bytes) -> None:
+        if self.medium.auth is None:
+            self.medium.receive(link, packet)
+            return
+        before = dict(self.medium.verdicts.get(link, {}))
         self.medium.receive(link, packet)
+        for verdict, count in self.medium.verdicts.get(link, {}).items():
+            if verdict is not Verdict.ACCEPTED:
+                for _ in range(count - before.get(verdict, 0)):
+                    self.refused.refuse(
+                        f"auth_{verdict.value}", f"{link}: a frame refused ({verdict.value})"
+                    )
+
+    def auth_counts(self) -> Mapping[str, dict[str, Any]] | None:
+        """Frame authentication's verdicts per link, as the simulator's report has them
+        per node (:func:`~umci.assembly.medium.auth_figures`); None when the swarm's frames
+        are not authenticated."""
+        if self.medium.auth is None:
+            return None
+        return {link: auth_figures(counts) for link, counts in self.medium.verdicts.items()}
 
     def close(self) -> None:
         for subscriber in self._subscribers:

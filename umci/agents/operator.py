@@ -37,13 +37,14 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from pathlib import Path
 
 import zenoh
 
 from umci import keys
 from umci.agents.commands import MAX_PAYLOAD_BYTES, CommandError, apply, parse_payload
 from umci.agents.image_worker import Image, ImageRenderer, largest_camera
-from umci.agents.node import LinkTx, NodeLinks
+from umci.agents.node import LinkTx, NodeLinks, counter_file
 from umci.assembly.node import operator_node
 from umci.config import Scenario
 from umci.runtime import messages
@@ -71,16 +72,30 @@ class OperatorAgent:
     """The operator's sessions on its links, served to clients over Zenoh."""
 
     def __init__(
-        self, scenario: Scenario, plan: Plan, session: zenoh.Session, clock: RealTimeClock
+        self,
+        scenario: Scenario,
+        plan: Plan,
+        session: zenoh.Session,
+        clock: RealTimeClock,
+        *,
+        state_dir: Path | None = None,
     ):
-        """``scenario``: the swarm ``plan`` is of, for its ROVs' cameras."""
+        """``scenario``: the swarm ``plan`` is of, for its ROVs' cameras. ``state_dir``:
+        where the frame counters are kept across restarts, when the swarm authenticates
+        its frames (None: not kept)."""
         self.swarm = scenario.swarm
         self.session = session
         self.clock = clock
         self.address = {rov.name: rov.address for rov in scenario.rovs}
         self.by_address = {rov.address: rov.name for rov in scenario.rovs}
         self.tx = LinkTx(scenario, scenario.operator.name, session)
-        self.node = operator_node(plan, clock, self.tx.transmit, self._events)
+        self.node = operator_node(
+            plan,
+            clock,
+            self.tx.transmit,
+            self._events,
+            counters=counter_file(state_dir, plan, scenario.operator.name),
+        )
         self.sessions = self.node.sessions
         #: Queries and images refused or failed, by kind (see the module).
         self.refused = Refusals(log)

@@ -27,7 +27,7 @@ import zenoh
 from umci import keys
 from umci.agents.autopilot import Autopilot
 from umci.agents.autopilot_params import AutopilotParams
-from umci.agents.node import LinkTx, NodeLinks
+from umci.agents.node import LinkTx, NodeLinks, counter_file
 from umci.agents.sequence import SequenceFile
 from umci.assembly.node import rov_node
 from umci.assembly.rov_core import SEABED_BELOW_START_M
@@ -85,7 +85,8 @@ class RovAgent:
         state_dir: Path | None = None,
         compile_coder: bool = True,
     ):
-        """``state_dir``: where the order sequence is kept across restarts (None: not kept).
+        """``state_dir``: where the order sequence (and, when the swarm authenticates its
+        frames, the frame counters) are kept across restarts (None: not kept).
         ``compile_coder`` False: never compile DEBT's kernels, wait for another process
         (``umci swarm``'s warm-up) to have compiled them."""
         camera = open_camera(
@@ -126,6 +127,7 @@ class RovAgent:
             camera=self.camera,
             pilot=self.autopilot,
             sequence=None if self.sequence is None else self.sequence.save,
+            counters=counter_file(state_dir, plan, node.name),
         )
         self.rov = self.node.core
         self.links = NodeLinks(scenario, node.name, session, clock, self.node.medium)

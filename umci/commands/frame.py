@@ -1,13 +1,17 @@
-"""``umci frame``: decode and encode single frames by hand, and show the field tables."""
+"""``umci frame``: decode and encode single frames by hand, show the field tables, and make
+the swarm key that authenticates frames (docs/security.md)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from pathlib import Path
 
+from umci.config.security import new_key, read_key_file, write_key_file
 from umci.errors import DecodeError, EncodeError
 from umci.frame_json import frame_from_json, frame_to_json
+from umci.stack.frame_auth import COUNTER_LIMIT, AuthParams
 from umci.stack.spec import render_markdown
 
 #: Exit status when a frame parsed but its payload is not a valid PDU.
@@ -50,6 +54,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default="auto",
         help="which PDU the payload is; auto: from the addresses, else from its shape",
     )
+    _add_key_options(decode)
+    decode.add_argument(
+        "--floor",
+        type=_counter,
+        metavar="N",
+        help="with --key: the receiver's highest accepted counter of the frame's pair, "
+        "for the verdict (default: a receiver that has accepted nothing of it)",
+    )
     decode.set_defaults(func=_decode)
 
     encode = sub.add_parser(
@@ -59,12 +71,27 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
             "Read a JSON object shaped like the output of 'umci frame decode' on standard "
             "input and print the frame's bytes in hex. 'length' and 'crc_ok' may be "
             "omitted; the CRC written is always correct. The direction is taken from "
-            "'direction' or, when absent, from whether the PDU has an 'order' or a 'status'."
+            "'direction' or, when absent, from whether the PDU has an 'order' or a 'status'. "
+            "With --key the frame is sealed at the 'auth' object's 'counter' (default 0)."
         ),
         epilog='example: echo \'{"src":0,"dst":1,"pdu":{"oid":1,"order":{"type":"move",'
         '"x":10}}}\' | umci frame encode',
     )
+    _add_key_options(encode)
     encode.set_defaults(func=_encode)
+
+    keygen = sub.add_parser(
+        "keygen",
+        help="write a fresh random swarm key to FILE (mode 0600)",
+        description=(
+            "Write 32 random bytes, in hex on one line, to a new FILE readable only by its "
+            "owner: the key that every node of a swarm authenticates its frames with. An "
+            "existing file is never overwritten. A scenario names the file; it never holds "
+            "the key."
+        ),
+    )
+    keygen.add_argument("file", metavar="FILE", type=Path, help="the key file to create")
+    keygen.set_defaults(func=_keygen)
 
     layouts = sub.add_parser(
         "layouts",
@@ -72,6 +99,49 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description="Print every declared field table (bits, name, allowed range) as Markdown.",
     )
     layouts.set_defaults(func=_layouts)
+
+
+def _add_key_options(parser: argparse.ArgumentParser) -> None:
+    defaults = AuthParams(bytes(16))
+    parser.add_argument(
+        "--key",
+        type=Path,
+        metavar="FILE",
+        help="the swarm key file (umci frame keygen): the payload is PDU, CTR and TAG",
+    )
+    parser.add_argument(
+        "--tag-bytes",
+        type=int,
+        default=defaults.tag_bytes,
+        metavar="N",
+        help=f"with --key: bytes of the tag (default {defaults.tag_bytes})",
+    )
+    parser.add_argument(
+        "--counter-bytes",
+        type=int,
+        default=defaults.counter_bytes,
+        metavar="N",
+        help=f"with --key: bytes of the counter on the air (default {defaults.counter_bytes})",
+    )
+
+
+def _counter(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value < COUNTER_LIMIT:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a counter 0..{COUNTER_LIMIT - 1}")
+    return value
+
+
+def auth_params(args: argparse.Namespace) -> AuthParams | None:
+    """The authentication that ``--key``, ``--tag-bytes`` and ``--counter-bytes`` ask for."""
+    if args.key is None:
+        return None
+    return AuthParams(
+        read_key_file(args.key), tag_bytes=args.tag_bytes, counter_bytes=args.counter_bytes
+    )
 
 
 def parse_hex(text: str) -> bytes:
@@ -91,7 +161,7 @@ def parse_hex(text: str) -> bytes:
         raise DecodeError(f"{text.strip()!r} is not hexadecimal", field="HEX") from None
 
 
-def parse_json(text: str) -> bytes:
+def parse_json(text: str, auth: AuthParams | None = None) -> bytes:
     """The frame that the JSON object in ``text`` describes; EncodeError says what is wrong.
 
     The standard library's parser raises more than ``JSONDecodeError`` on hostile
@@ -104,7 +174,7 @@ def parse_json(text: str) -> bytes:
         raise EncodeError("standard input is nested too deeply to be a frame") from None
     except ValueError as exc:  # JSONDecodeError is one
         raise EncodeError(f"standard input is not JSON: {exc}") from None
-    return frame_from_json(obj)
+    return frame_from_json(obj, auth)
 
 
 def _decode(args: argparse.Namespace) -> int:
@@ -114,9 +184,16 @@ def _decode(args: argparse.Namespace) -> int:
             raise DecodeError("standard input holds no frame", field="HEX")
     else:
         lines = [args.hex]
+    auth = auth_params(args)
     status = 0
     for line in lines:
-        obj = frame_to_json(parse_hex(line), framing=args.framing, direction=args.direction)
+        obj = frame_to_json(
+            parse_hex(line),
+            framing=args.framing,
+            direction=args.direction,
+            auth=auth,
+            floor=args.floor,
+        )
         print(json.dumps(obj))
         if "error" in obj:
             status = EXIT_BAD_PDU
@@ -124,7 +201,13 @@ def _decode(args: argparse.Namespace) -> int:
 
 
 def _encode(args: argparse.Namespace) -> int:
-    print(parse_json(sys.stdin.read()).hex())
+    print(parse_json(sys.stdin.read(), auth_params(args)).hex())
+    return 0
+
+
+def _keygen(args: argparse.Namespace) -> int:
+    write_key_file(args.file, new_key())
+    print(f"wrote a new swarm key to {args.file} (mode 0600)", file=sys.stderr)
     return 0
 
 

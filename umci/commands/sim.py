@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
 from umci import config
 from umci.errors import UmciError
+from umci.models.attacker import DEFAULT_MIX, AttackParams, Kind, parse_mix
 from umci.simnet import SCRIPTS
 from umci.stack.profile import PROFILES
 
@@ -68,6 +70,43 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "scenarios run mission (TWINBOT: formation GoTo, heading hold, images from all) "
         "or relay-loss (a relay drives out of its upstream link's range)",
     )
+    parser.add_argument(
+        "--secure",
+        action="store_true",
+        help="authenticate every frame (a truncated MAC and a counter, docs/security.md) with "
+        "a fresh random key, when the scenario has no security: block of its own (one that "
+        "has runs authenticated anyway); the report then counts each node's frames refused",
+    )
+    parser.add_argument(
+        "--attack",
+        action="append",
+        default=[],
+        metavar="LINK",
+        help="put an attacker's modem on LINK (repeatable): it hears every frame there and "
+        "injects random frames, frames forged with a wrong key, bit-flipped copies and "
+        "replays; the report's attack section follows each to every receiver's verdict",
+    )
+    parser.add_argument(
+        "--attack-rate",
+        type=float,
+        default=1.0,
+        metavar="FRACTION",
+        help="the share of the link's bit rate the attacker offers its modem (1: all of it)",
+    )
+    parser.add_argument(
+        "--attack-mix",
+        metavar="KIND=W,...",
+        help="the weights of the attack's kinds (those not named: 0); kinds: "
+        + ", ".join(k.value for k in Kind)
+        + " (default: all, equally)",
+    )
+    parser.add_argument(
+        "--attack-late",
+        type=float,
+        metavar="SECONDS",
+        help="how long after hearing a frame the attacker replays it again (default: an "
+        "hour, or half the run when it is shorter)",
+    )
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     parser.add_argument(
         "--trace", type=Path, metavar="FILE", help="write every event as a JSON line to FILE"
@@ -97,7 +136,10 @@ def run(args: argparse.Namespace) -> int:
     if args.record is not None and args.record.exists():
         raise UmciError(f"--record {args.record}: the file exists (a record is never overwritten)")
     trace_file: TextIO | None = args.trace.open("w") if args.trace else None
+    keys = tempfile.TemporaryDirectory(prefix="umci-sim-key-")
     try:
+        if args.secure and scenario.security is None:
+            scenario = _secured(scenario, Path(keys.name))
         trace = _trace_writer(trace_file) if trace_file else None
         report = simulate(
             scenario,
@@ -109,15 +151,37 @@ def run(args: argparse.Namespace) -> int:
                 trace=trace,
                 script=args.script,
                 record=args.record,
+                attack=tuple(args.attack),
+                attack_params=_attack_params(args),
             ),
         )
     finally:
+        keys.cleanup()
         if trace_file is not None:
             trace_file.close()
     print(json.dumps(report) if args.json else summary(report))
     if args.record is not None:
         print(f"umci sim: the run's record is {args.record}", file=sys.stderr)
     return 0
+
+
+def _attack_params(args: argparse.Namespace) -> AttackParams | None:
+    """The attack's options (None: the world's defaults for this run's duration)."""
+    if args.attack_rate == 1.0 and args.attack_mix is None and args.attack_late is None:
+        return None
+    late = args.attack_late if args.attack_late is not None else min(3600.0, args.duration / 2)
+    mix = parse_mix(args.attack_mix) if args.attack_mix is not None else DEFAULT_MIX
+    return AttackParams(rate=args.attack_rate, mix=mix, late_s=late)
+
+
+def _secured(scenario: config.Scenario, directory: Path) -> config.Scenario:
+    """``scenario`` authenticated with a fresh random key, in a file of ``directory``
+    (only its owner may read it; removed after the run; never printed)."""
+    from umci.config.security import new_key, write_key_file
+
+    key_file = directory / "frames.key"
+    write_key_file(key_file, new_key())
+    return config.with_security(scenario, key_file)
 
 
 def _trace_writer(file: TextIO) -> Callable[[dict[str, Any]], None]:
@@ -157,5 +221,13 @@ def summary(report: dict[str, Any]) -> str:
             f"  {name} ({rov['hops']} hops): status every {rov['status_interval_s_mean']:g} s "
             f"(max {rov['status_interval_s_max']:g}, bound {rov['status_interval_bound_s']:g}), "
             f"commands in {rov['command_delay_ms_mean']:g} ms"
+        )
+    for link, attack in report.get("attack", {}).items():
+        rejected = ", ".join(f"{k} {v}" for k, v in attack["rejected"].items() if v) or "none"
+        lines.append(
+            f"  attack on {link}: {attack['injected']} frames injected "
+            f"({attack['airtime_share']:.0%} of the air), at {attack['receivers_count']} "
+            f"receivers {attack['accepted']} accepted, {attack['late_originals']} late "
+            f"originals, rejected {rejected}, {attack['ignored']} ignored"
         )
     return "\n".join(lines)

@@ -14,6 +14,7 @@ The package, by job:
 * :mod:`~umci.config.fields`: the models' base, number types and located errors;
 * :mod:`~umci.config.modems`: modem physics, the built-in catalogue, a scenario's
   modem table resolved over it;
+* :mod:`~umci.config.security`: frame authentication and the swarm's key file;
 * :mod:`~umci.config.schema`: poses, vehicles, cameras, nodes, links, the scenario;
 * :mod:`~umci.config.checks`: the checks across fields (the tree) and the warnings;
 * :mod:`~umci.config.yaml_io`: the bounded YAML loader and the dumper;
@@ -33,6 +34,8 @@ from umci.config.loading import (
     load_scenario,
     packaged_text,
     parse_scenario,
+    with_fresh_key,
+    with_security,
 )
 from umci.config.modems import MODEM_CATALOGUE, GilbertElliott, Medium, ModemModel
 from umci.config.schema import (
@@ -46,6 +49,7 @@ from umci.config.schema import (
     Scenario,
     Vehicle,
 )
+from umci.config.security import Security
 from umci.config.yaml_io import MAX_SCENARIO_BYTES
 
 __all__ = [
@@ -64,6 +68,7 @@ __all__ = [
     "Pose",
     "Role",
     "Scenario",
+    "Security",
     "Vehicle",
     "dump_scenario",
     "load_default",
@@ -72,4 +77,6 @@ __all__ = [
     "packaged_text",
     "parse_scenario",
     "scenario_warnings",
+    "with_fresh_key",
+    "with_security",
 ]

@@ -1,9 +1,11 @@
 """Reading, validating and writing scenario files, and the scenarios shipped in the package.
 
-Loading is two-stage. Pydantic checks the shape of every field and reports all
+Loading is three-stage. Pydantic checks the shape of every field and reports all
 field errors at once; then the scenario's semantic checks (unique names and
 addresses, a topology that is a tree rooted at the operator, ...) run and stop at
-the first problem, since later ones often follow from it. Any problem raises one
+the first problem, since later ones often follow from it; then the key a
+``security:`` block names is read from its file (:mod:`umci.config.security`),
+relative to the scenario file. Any problem raises one
 :class:`~umci.errors.ConfigError`, located in the file (:mod:`umci.config.errors`).
 """
 
@@ -17,6 +19,7 @@ from pydantic import ValidationError
 
 from umci.config.errors import report
 from umci.config.schema import Scenario
+from umci.config.security import Security, load_key
 from umci.config.yaml_io import MAX_SCENARIO_BYTES, check_size, dump_yaml, load_yaml
 from umci.errors import ConfigError
 
@@ -46,7 +49,7 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
         raise ConfigError(f"{file}: not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
         raise ConfigError(f"{file}: cannot read: {exc.strerror}") from None
-    return parse_scenario(text, str(file))
+    return parse_scenario(text, str(file), base=file.parent)
 
 
 def packaged_text(name: str = DEFAULT_SCENARIO) -> str:
@@ -69,14 +72,40 @@ def load_default() -> Scenario:
     return load_packaged(DEFAULT_SCENARIO)
 
 
-def parse_scenario(text: str, source: str = "<string>") -> Scenario:
-    """Validate scenario YAML ``text``; ``source`` names it in error messages."""
+def parse_scenario(text: str, source: str = "<string>", *, base: Path | None = None) -> Scenario:
+    """Validate scenario YAML ``text``; ``source`` names it in error messages, ``base``
+    is the directory a relative ``security.key_file`` is in (default: the current one)."""
     check_size(len(text.encode("utf-8", errors="surrogatepass")), source)
     data = load_yaml(text, source)
     try:
-        return Scenario.model_validate(data)
+        scenario = Scenario.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(report(exc, data, text, source)) from None
+    if scenario.security is not None:
+        try:
+            load_key(scenario.security, Path.cwd() if base is None else base)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
+    return scenario
+
+
+def with_security(scenario: Scenario, key_file: Path) -> Scenario:
+    """``scenario`` authenticated with the key in ``key_file`` and the default tag and
+    counter lengths (``umci sim --secure`` on a scenario with no ``security:``)."""
+    security = load_key(Security(key_file=str(key_file.resolve())), Path.cwd())
+    return scenario.model_copy(update={"security": security})
+
+
+def with_fresh_key(scenario: Scenario, directory: Path) -> Scenario:
+    """``scenario`` authenticated under a fresh random key, written to
+    ``directory/frames.key`` (readable by its owner only, never printed): what ``umci
+    sim --secure`` and ``umci swarm --secure`` run when the scenario has no
+    ``security:`` of its own."""
+    from umci.config.security import new_key, write_key_file
+
+    key_file = directory / "frames.key"
+    write_key_file(key_file, new_key())
+    return with_security(scenario, key_file)
 
 
 def dump_scenario(scenario: Scenario) -> str:

@@ -21,6 +21,7 @@ from umci import keys
 from umci.config.checks import check_links, check_nodes, check_tree
 from umci.config.fields import Flag, Integer, LocatedError, Model, NotAFlag, Number
 from umci.config.modems import Medium, ModemModel, resolve_modems
+from umci.config.security import Security
 from umci.stack.frame import BROADCAST_ADDRESS, OPERATOR_ADDRESS
 from umci.stack.orders import CM_PER_M, POSITION_LIMIT_CM
 from umci.stack.recovery import Position
@@ -254,6 +255,8 @@ class Scenario(Model):
     modems: dict[str, ModemModel] = Field(default_factory=dict)
     nodes: tuple[Node, ...]
     links: tuple[Link, ...] = ()
+    #: Frame authentication over the water (None: frames are not authenticated).
+    security: Security | None = None
 
     @field_validator("swarm")
     @classmethod
@@ -296,7 +299,8 @@ class Scenario(Model):
             TopologyLink(link.name, link.nodes, link.master, self.modem_of(link.name).link_model())
             for link in self.links
         )
-        return Topology(self.swarm, nodes, links)
+        auth = None if self.security is None else self.security.auth_params()
+        return Topology(self.swarm, nodes, links, auth)
 
     def model_copy(
         self, *, update: Mapping[str, Any] | None = None, deep: bool = False

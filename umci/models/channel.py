@@ -37,6 +37,13 @@ whatever UMCI sends it; the wait adds to the delay, as the modem's handshakes do
 
 Everything is counted per direction (``sender->receiver``), the way the report and
 the paper's Table 4 present it.
+
+A modem that is not a node of the scenario (an attacker's, :mod:`umci.models.attacker`)
+joins the medium with :meth:`Channel.join` and is then one more modem there: its
+transmissions take airtime, collide and wait for the medium as the others' do. It
+may listen while it transmits (a second modem), which the nodes' half-duplex modems
+cannot. :attr:`Channel.watch` is told how each reception ended, with the frames as
+they were sent, so that what happened to an attacker's frames can be followed.
 """
 
 from __future__ import annotations
@@ -100,6 +107,8 @@ class _Modem:
     #: The last transmission's latency jitter, before the cut (s): the next follows it
     #: by the model's ``jitter_correlation``.
     jitter_s: float = 0.0
+    #: It hears while it transmits, even on a half-duplex link (see :meth:`Channel.join`).
+    full_duplex: bool = False
 
 
 class BurstChain:
@@ -187,6 +196,10 @@ Deliver = Callable[[str, str, bytes], None]
 """``deliver(receiver, sender, packet)``: a transmission's bytes reached a receiver's modem."""
 Trace = Callable[[dict[str, object]], None]
 """Receives one dict per channel event (``tx``, ``rx``, ``lost`` with its cause)."""
+Watch = Callable[[str, str, tuple[bytes, ...], "LossCause | None"], None]
+"""``watch(receiver, sender, frames, cause)``: a transmission's reception at a receiver
+ended; ``frames`` as sent (the same tuple object ``send`` was given), ``cause`` the
+loss (``range``, ``collision``) or None when it is delivered (just before ``deliver``)."""
 
 
 class Channel:
@@ -231,6 +244,27 @@ class Channel:
             self._chains = {n: BurstChain(model.bursts, model.bit_rate_bps) for n in self.nodes}
         # When the last transmission has reached every node (own_mac links wait for it).
         self._medium_quiet = 0.0
+        #: Told how each reception ended (see :data:`Watch`; None: nobody asks).
+        self.watch: Watch | None = None
+
+    def join(self, name: str, *, full_duplex: bool = False) -> None:
+        """A modem ``name`` that is no node of the scenario joins the medium (the
+        ``position`` function must know it): it sends with :meth:`send`, hears through
+        ``deliver`` and is counted per direction, as a node's modem is; with
+        ``full_duplex`` it also hears while it transmits."""
+        if name in self._modems:
+            raise ConfigError(f"link {self.name}: {name} is on the link already")
+        for other in self.nodes:
+            self.stats[f"{name}->{other}"] = DirectionStats()
+            self.stats[f"{other}->{name}"] = DirectionStats()
+        self.nodes.append(name)
+        self._modems[name] = _Modem(full_duplex=full_duplex)
+        if self.model.bursts is not None:
+            self._chains[name] = BurstChain(self.model.bursts, self.model.bit_rate_bps)
+
+    def queued_bytes(self, name: str) -> int:
+        """Bytes waiting in ``name``'s TX FIFO (behind the transmission on the air)."""
+        return self._modems[name].fifo_bytes
 
     def airtime(self, size: int) -> float:
         """Seconds a frame of ``size`` bytes (plus the modem's terminator) occupies the medium."""
@@ -276,7 +310,7 @@ class Channel:
         modem.busy_until = end
         modem.tx.append((start, end))
         self.busy_time += end - start
-        if self.model.half_duplex:
+        if self.model.half_duplex and not modem.full_duplex:
             for reception in modem.rx.values():
                 if reception.start < end and start < reception.end:
                     reception.collided = True
@@ -314,6 +348,8 @@ class Channel:
         if not self.model.min_range_m <= distance <= self.model.effective_max_range_m:
             for _ in frames:
                 self._lost(sender, receiver, LossCause.RANGE)
+            if self.watch is not None:
+                self.watch(receiver, sender, frames, LossCause.RANGE)
             return
         delay = self.model.propagation_ms_per_m * distance / 1000
         reception = _Reception(sender, start + delay, end + delay)
@@ -326,7 +362,7 @@ class Channel:
         for other in target.rx.values():
             if other.start < reception.end and reception.start < other.end:
                 other.collided = reception.collided = True
-        if self.model.half_duplex:
+        if self.model.half_duplex and not target.full_duplex:
             for tx_start, tx_end in target.tx:
                 if tx_start < reception.end and reception.start < tx_end:
                     reception.collided = True
@@ -416,6 +452,8 @@ class Channel:
         if reception.collided:
             for _ in frames:
                 self._lost(reception.sender, receiver, LossCause.COLLISION)
+            if self.watch is not None:
+                self.watch(receiver, reception.sender, frames, LossCause.COLLISION)
             return
         for k, (frame, got) in enumerate(zip(frames, received, strict=True)):
             if got is not frame:
@@ -431,6 +469,8 @@ class Channel:
                 self.trace({"t": self.scheduler.now, "event": "rx", "link": self.name,
                             "from": reception.sender, "to": receiver, "bytes": size,
                             "delay_s": delay})  # fmt: skip
+        if self.watch is not None:
+            self.watch(receiver, reception.sender, frames, None)
         self.deliver(receiver, reception.sender, b"".join(received))
 
     def _tx_done(self, sender: str) -> None:

@@ -21,6 +21,12 @@ node not on the link) or pose (larger than a pose, not one, not finite, of an
 unknown node) is refused, counted by kind under ``refused`` in the ``simnet/stats``
 answer and logged once per kind every few seconds, so a client can neither hold a
 medium beyond one transmission nor grow the service with a flood.
+
+``attack`` puts the simulator's attacker (:class:`~umci.models.attacker.Attacker`) on
+links, as ``umci sim --attack`` does: its modem joins the channel, hears what reaches
+it and injects its frames in real time; what it did is under ``attack`` in the
+``simnet/stats`` answer (the nodes count their refusals, ``auth_<cause>``, in their own
+logs and state keys: the service does not hold the swarm's key's verdicts).
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from __future__ import annotations
 import asyncio
 import functools
 import logging
+import random
+from collections.abc import Sequence
 from typing import Any
 
 import zenoh
@@ -35,7 +43,8 @@ import zenoh
 from umci import keys
 from umci.assembly.channels import link_channel, modem_models
 from umci.config import Scenario
-from umci.errors import DecodeError
+from umci.errors import ConfigError, DecodeError
+from umci.models.attacker import ATTACKER, Attacker, AttackParams, placement, swarm_trailer
 from umci.models.channel import Channel
 from umci.runtime import messages
 from umci.runtime.clock import RealTimeClock
@@ -59,6 +68,8 @@ class ChannelService:
         seed: int = 1,
         ber: float | None = None,
         events: bool = True,
+        attack: Sequence[str] = (),
+        attack_params: AttackParams | None = None,
     ):
         self.scenario = scenario
         self.session = session
@@ -85,6 +96,8 @@ class ChannelService:
                 deliver=functools.partial(self._deliver, name),
                 trace=self._event if events else None,
             )
+        #: Each attacked link's attacker (see the module).
+        self.attackers = self._attackers(attack, attack_params or AttackParams(), seed)
         self._events = session.declare_publisher(
             keys.simnet_events(self.swarm), encoding=zenoh.Encoding(messages.MSGPACK)
         )
@@ -99,6 +112,31 @@ class ChannelService:
         #: When the first transmission came: throughputs are over the time since then.
         self.first_tx: float | None = None
         self._token = session.liveliness().declare_token(keys.simnet_alive(self.swarm))
+
+    def _attackers(
+        self, links: Sequence[str], params: AttackParams, seed: int
+    ) -> dict[str, Attacker]:
+        """An attacker on each of ``links``, amid its nodes, seeded as in ``umci sim``."""
+        attackers: dict[str, Attacker] = {}
+        for link in links:
+            channel = self.channels.get(link)
+            if channel is None or link in attackers:
+                why = "one attacker a link" if link in attackers else "no such link"
+                raise ConfigError(f"--attack {link}: {why} ({', '.join(self.channels)})")
+            name = f"{ATTACKER}-{link}"
+            if name in self.positions:
+                raise ConfigError(f"--attack {link}: the scenario has a node named {name}")
+            self.positions[name] = placement(self.scenario, link)
+            attackers[link] = Attacker(
+                channel,
+                params,
+                clock=self.clock,
+                rng=random.Random(f"{seed}:attack:{link}"),
+                trailer=swarm_trailer(self.scenario),
+                name=name,
+            )
+            attackers[link].start()
+        return attackers
 
     def close(self) -> None:
         """Stop listening and withdraw the liveliness token."""
@@ -172,6 +210,10 @@ class ChannelService:
             self.refused.refuse("pose_invalid", f"a pose of {node}: {exc}")
 
     def _deliver(self, link: str, receiver: str, sender: str, packet: bytes) -> None:
+        attacker = self.attackers.get(link)
+        if attacker is not None and receiver == attacker.name:
+            attacker.heard(packet)
+            return
         self.session.put(
             keys.simnet_heard(self.swarm, link, receiver),
             packet,
@@ -192,6 +234,7 @@ class ChannelService:
         """Each link direction's figures since the first transmission, as ``umci sim``
         reports them."""
         duration = self.clock.now - self.first_tx if self.first_tx is not None else 0.0
+        attack = {link: a.counts.figures() for link, a in self.attackers.items()}
         return {
             "duration_s": round(duration, 3),
             "refused": self.refused.counts(),
@@ -200,6 +243,7 @@ class ChannelService:
                 for channel in self.channels.values()
                 for key, s in channel.stats.items()
             },
+            **({"attack": attack} if attack else {}),
         }
 
     def stats(self) -> dict[str, Any]:

@@ -58,7 +58,7 @@ def serve_node(
         if spec.role.value == "operator":
             from umci.agents.operator import OperatorAgent
 
-            agent = OperatorAgent(scenario, plan, session, clock)
+            agent = OperatorAgent(scenario, plan, session, clock, state_dir=options.state_dir)
         else:
             from umci.agents.rov import RovAgent
 
@@ -74,6 +74,10 @@ def serve_node(
         else:
             downlinks = ", ".join(stack.links) or "none"
             medium = f"masters {downlinks}, upstream {stack.up or 'none'}"
+        auth = plan.topology.auth
+        if auth is not None:
+            medium += f", frames authenticated ({auth.tag_bytes}-byte tag, "
+            medium += f"{auth.counter_bytes}-byte counter)"
         announce(f"umci node: {spec.name} ({spec.role.value}), {medium}")
         try:
             await done.wait()

@@ -9,12 +9,14 @@ orders move and a :class:`SeabedCamera` whose views DEBT encodes with the curren
 image settings. The operator follows a script: on one link
 (:mod:`umci.simnet.link_script`) sticks over time, image settings, GoTo orders, a
 cancel, and a drive out of range that exercises link-loss recovery; on many
-(:mod:`umci.simnet.swarm_script`) the TWINBOT mission.
+(:mod:`umci.simnet.swarm_script`) the TWINBOT mission. An attacker may be put on
+any of its links (``SimOptions.attack``, :mod:`umci.simnet.attack`).
 """
 
 from __future__ import annotations
 
 import functools
+import random
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -23,16 +25,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from umci.assembly.channels import link_channel, modem_models
-from umci.assembly.medium import Medium, Transmit
+from umci.assembly.medium import Medium, Transmit, auth_figures
 from umci.assembly.node import operator_node, rov_node
 from umci.assembly.params import fixed_cycle, operator_link
 from umci.assembly.rov_core import OnOffer, RovCore, seabed_camera
 from umci.camera import Camera
 from umci.config import Scenario
 from umci.errors import ConfigError
+from umci.models.attacker import ATTACKER, Attacker, AttackParams, placement, swarm_trailer
 from umci.models.channel import Deliver, mean_std
 from umci.models.vehicle import VehicleParams
 from umci.simnet import SCRIPTS
+from umci.simnet.attack import AttackLedger
 from umci.simnet.link_script import OperatorScript
 from umci.simnet.report import (
     Recorder,
@@ -77,6 +81,11 @@ class SimOptions:
     script: str = "mission"
     #: Write the run's record here (:mod:`umci.simnet.recording`; None: no record).
     record: Path | None = None
+    #: The links an attacker is put on (:mod:`umci.simnet.attack`), each with its own.
+    attack: tuple[str, ...] = ()
+    #: How they attack (None: at the full bit rate, every kind, the late replays at
+    #: half the run's duration or an hour, whichever is shorter).
+    attack_params: AttackParams | None = None
 
     def run_metadata(self) -> dict[str, object]:
         """What ran, as a record's metadata says it."""
@@ -168,6 +177,8 @@ class World:
             self._media[rov.name] = node.medium
         #: Where the nodes that do not move are (the channel asks for every frame).
         self._fixed = {n.name: n.pose.position() for n in scenario.nodes if n.name not in self.rovs}
+        #: Each attacked link's attacker and what it did (:mod:`umci.simnet.attack`).
+        self.attacks: dict[str, AttackLedger] = self._attackers()
         self.recorder = Recorder(self.rovs, self.log)
         if self.recording is not None:
             self.recording.start(self.rovs)
@@ -175,6 +186,8 @@ class World:
         self.operator.start()
         for spec in scenario.nodes:
             self._media[spec.name].start()
+        for ledger in self.attacks.values():
+            ledger.attacker.start()
 
     # --- construction ----------------------------------------------------------------
 
@@ -195,10 +208,50 @@ class World:
             run=self.options.run_metadata(),
         )
 
+    def _attackers(self) -> dict[str, AttackLedger]:
+        """An attacker on each link of ``options.attack``, amid the link's nodes, seeded
+        from the run's seed and the link (a fixed-seed run stays reproducible)."""
+        options = self.options
+        params = options.attack_params or AttackParams(late_s=min(3600.0, options.duration_s / 2))
+        ledgers = {}
+        if options.attack and self.profile.framing is not Framing.UMCI:
+            raise ConfigError(
+                f"--attack: the {self.profile.name} profile's frames carry no addresses and "
+                "no tag to forge; attack a run of the default profile"
+            )
+        for link in options.attack:
+            if link in ledgers:
+                raise ConfigError(f"--attack {link}: one attacker a link")
+            if link not in self.channels:
+                names = ", ".join(self.channels)
+                known = link in {spec.name for spec in self.scenario.links}
+                why = "carries nothing in a one-link run" if known else "is no link of the scenario"
+                raise ConfigError(f"--attack {link}: {link} {why} (attack one of: {names})")
+            name = f"{ATTACKER}-{link}"
+            if name in self._fixed or name in self.rovs:
+                raise ConfigError(f"--attack {link}: the scenario has a node named {name}")
+            self._fixed[name] = placement(self.scenario, link)
+            channel = self.channels[link]
+            attacker = Attacker(
+                channel,
+                params,
+                clock=self.scheduler,
+                rng=random.Random(f"{options.seed}:attack:{link}"),
+                trailer=swarm_trailer(self.scenario),
+                name=name,
+            )
+            ledgers[link] = AttackLedger(link, channel, attacker, self._media, self.plan)
+        return ledgers
+
     def _receiver(self, link: str) -> Deliver:
-        """Where what ``link``'s channel delivers goes: the receiving node's medium."""
+        """Where what ``link``'s channel delivers goes: the receiving node's medium (or,
+        on an attacked link, through what follows the attacker's frames)."""
 
         def deliver(receiver: str, sender: str, packet: bytes) -> None:
+            ledger = self.attacks.get(link)
+            if ledger is not None:
+                ledger.deliver(receiver, sender, packet)
+                return
             self._media[receiver].receive(link, packet, sender)
 
         return deliver
@@ -289,6 +342,8 @@ class World:
         )
         repaired = sum(medium.repaired for medium in self._media.values())
         links = links_section(self.scenario, self.channels, duration)
+        for ledger in self.attacks.values():  # the attacker's directions are in its section
+            links = {k: v for k, v in links.items() if ledger.attacker.name not in k.split("->")}
         if self.fixed_cycle is not None:
             return {
                 **header,
@@ -297,6 +352,8 @@ class World:
                 "frames_repaired": repaired,
                 "links": links,
                 **self.recorder.sections(duration),
+                **self._auth_section(),
+                **self._attack_section(duration),
             }
         stacks = self.stacks
         return {
@@ -308,6 +365,29 @@ class World:
             "rovs": self._rov_sections(duration),
             "routing": {name: dict(stack.routing.counts) for name, stack in stacks.items()},
             "queue_drops": {name: stack.dropped for name, stack in stacks.items()},
+            **self._auth_section(),
+            **self._attack_section(duration),
+        }
+
+    def _attack_section(self, duration: float) -> dict[str, Any]:
+        """The report's ``attack`` (:meth:`~umci.simnet.attack.AttackLedger.section`),
+        only when an attacker ran, so that a run without one reports as it did."""
+        if not self.attacks:
+            return {}
+        return {"attack": {link: a.section(duration) for link, a in self.attacks.items()}}
+
+    def _auth_section(self) -> dict[str, Any]:
+        """The report's ``auth`` when the scenario authenticates its frames: each node's
+        frames accepted and refused by cause (:func:`~umci.assembly.medium.auth_figures`),
+        the operator first; nothing otherwise, so that a plain run's report is as it was."""
+        if self.plan.topology.auth is None:
+            return {}
+        return {
+            "auth": {
+                name: auth_figures(medium.auth.counts)
+                for name, medium in self._media.items()
+                if medium.auth is not None
+            }
         }
 
     def _rov_sections(self, duration: float) -> dict[str, Any]:

@@ -13,6 +13,10 @@ raises (a session, the modem's ``transmit``, the agent's ``events``) is reported
 the clock (:meth:`umci.stack.clock.Clock.fault`) and the next cycle is scheduled in a
 ``finally``; a packet whose handling raises costs that packet's frames, never the
 next ones.
+
+When the swarm authenticates its frames, each end seals what it sends and opens
+what it hears with its :class:`~umci.stack.frame_auth.FrameAuth`; a frame refused
+(a bad tag, a replayed counter) is counted and never reaches a session.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from dataclasses import dataclass
 from umci.stack.clock import Clock
 from umci.stack.frame import BROADCAST_ADDRESS, OPERATOR_ADDRESS, Frame, Framing, encode_frame
 from umci.stack.frame import split_packet as split
+from umci.stack.frame_auth import FrameAuth
 from umci.stack.operator_session import OperatorEvent, OperatorParams, OperatorSession
 from umci.stack.profile import Profile
 from umci.stack.rov_session import RovParams
@@ -80,24 +85,40 @@ class OneLink:
             burst_interval_s=self.profile.burst_interval_s(self.model, self.trunk_len),
         )
 
-    def frame(self, pdu: bytes, src: int, dst: int) -> bytes:
-        """A PDU framed for the link (the paper's framings carry no addresses)."""
+    def frame(self, pdu: bytes, src: int, dst: int, auth: FrameAuth | None = None) -> bytes:
+        """A PDU framed for the link (the paper's framings carry no addresses), sealed
+        by ``auth`` when the swarm authenticates its frames."""
         if self.profile.framing is Framing.UMCI:
-            return encode_frame(Frame(pdu, src, dst), Framing.UMCI)
+            frame = Frame(pdu, src, dst)
+            return encode_frame(frame if auth is None else auth.seal(frame), Framing.UMCI)
         return encode_frame(Frame(pdu), self.profile.framing)
 
-    def packet(self, pdus: list[bytes], src: int, dst: int) -> list[bytes]:
+    def packet(
+        self, pdus: list[bytes], src: int, dst: int, auth: FrameAuth | None = None
+    ) -> list[bytes]:
         """The frames of one transmission from ``src`` to ``dst``."""
-        return [self.frame(pdu, src, dst) for pdu in pdus]
+        return [self.frame(pdu, src, dst, auth) for pdu in pdus]
 
-    def split(self, packet: bytes, address: int) -> tuple[list[Frame], int]:
+    def split(
+        self,
+        packet: bytes,
+        address: int,
+        auth: FrameAuth | None = None,
+        now: float = 0.0,
+    ) -> tuple[list[Frame], int]:
         """The good frames of a received packet addressed to ``address``, and how many
-        of them single-bit repair saved."""
+        of them single-bit repair saved. With ``auth``, the frames whose tag and counter
+        it accepts, their trailers removed (repair comes first: it mends what the CRC
+        covers, and a forged frame it mends still fails its tag), each verdict counted
+        in ``auth.counts``."""
         frames, repaired = split(
             packet, self.profile.framing, repair=self.profile.repair_single_bit
         )
         mine = [f for f in frames if f.dst in (None, address, BROADCAST_ADDRESS)]
-        return mine, repaired
+        if auth is None:
+            return mine, repaired
+        opened = (auth.open(frame, now)[0] for frame in mine)
+        return [frame for frame in opened if frame is not None], repaired
 
 
 class OperatorCycle:
@@ -111,13 +132,17 @@ class OperatorCycle:
         addresses: dict[str, int],
         transmit: Transmit,
         events: Events,
+        auth: FrameAuth | None = None,
     ):
+        """``auth``: the operator's frame authentication (None: frames are not
+        authenticated)."""
         self.link = link
         self.clock = clock
         self.sessions = sessions
         self.addresses = addresses
         self.transmit = transmit
         self.events = events
+        self.auth = auth
         self.repaired = 0
         self._order = list(sessions)
         self._by_address = {address: name for name, address in addresses.items()}
@@ -144,17 +169,18 @@ class OperatorCycle:
         session.handle_timer(self.clock.now)
         pdu = session.next_pdu(self.clock.now)
         if pdu is not None:
-            self.transmit(self.link.frame(pdu, OPERATOR_ADDRESS, self.addresses[name]))
+            self.transmit(self.link.frame(pdu, OPERATOR_ADDRESS, self.addresses[name], self.auth))
         self.events(name, session.pop_events())
 
     def receive(self, packet: bytes, sender: str | None = None) -> None:
         """A packet the operator's modem heard. Its frames name their sender; the paper
         framings do not, and then the one ROV (or ``sender``, when the channel knows) is."""
-        frames, repaired = self.link.split(packet, OPERATOR_ADDRESS)
+        frames, repaired = self.link.split(packet, OPERATOR_ADDRESS, self.auth, self.clock.now)
         self.repaired += repaired
         for frame in frames:
             name = self._by_address.get(frame.src) if frame.src is not None else None
-            name = name or sender or (self._order[0] if len(self._order) == 1 else None)
+            known = sender if sender in self.sessions else None  # not a stranger's modem
+            name = name or known or (self._order[0] if len(self._order) == 1 else None)
             if name is None:
                 continue
             try:

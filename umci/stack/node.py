@@ -16,6 +16,15 @@ gives a ``transmit(link, packet)`` and a ``deliver(frame)`` callback and a clock
 multi-hop simulator runs one stack per node on the virtual clock; ``umci node`` runs
 one on the wall clock, with Zenoh GPLI keys as its links.
 
+When the swarm authenticates its frames (a :class:`~umci.stack.frame_auth.FrameAuth`
+given), the stack seals every frame it makes (its PDUs, its bare polls and
+replies: a bare frame's PDU is empty) and opens every frame it would take from a
+link: for itself, or to forward. A frame refused (a bad tag, a replayed counter)
+is counted per link (:attr:`NodeStack.verdicts`) and goes nowhere, not up, not on,
+and does not count as a poll or a reply; a frame accepted is forwarded as it came,
+sealed by its sender (end to end), and handed up without its trailer. Single-bit
+repair comes before the check, as for every frame.
+
 Nothing the callbacks raise stops the TDMA. An exception from ``transmit`` costs that
 transmission (a poll counts as sent and lost, so its deadline still comes), one from
 ``deliver`` costs that frame; both are reported to the clock
@@ -25,12 +34,14 @@ same (a bug of the stack) costs that slot: the link is given its next one.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 
 from umci.stack.clock import Cancellable, Clock
 from umci.stack.frame import BROADCAST_ADDRESS, Frame, Framing, encode_frame, split_packet
+from umci.stack.frame_auth import FrameAuth, Verdict
 from umci.stack.gll import FlowQueues
 from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
 from umci.stack.plan import Plan
@@ -68,7 +79,10 @@ class NodeStack:
         deliver: Deliver,
         *,
         repair: bool = False,
+        auth: FrameAuth | None = None,
     ):
+        """``auth``: this node's frame authentication (None: frames are not
+        authenticated; see the module)."""
         topology: Topology = plan.topology
         self.name = name
         self.address = topology.node(name).address
@@ -76,6 +90,11 @@ class NodeStack:
         self.transmit = transmit
         self.deliver = deliver
         self.repair = repair
+        self.auth = auth
+        #: Frame authentication's verdicts on the frames this node took, per link.
+        self.verdicts: dict[str, Counter[Verdict]] = {
+            link.name: Counter() for link in topology.links_of(name)
+        }
         self.routing = plan.routing[name]
         parent = topology.parent(name)
         self.up: str | None = None if parent is None else parent[1]
@@ -123,7 +142,20 @@ class NodeStack:
         """Send a frame this node made toward its destination. ``supersede``: it makes
         stale whatever this node still holds for the same destination on the way down
         (the operator's next PDU to a ROV carries everything the older one did)."""
-        self._route(frame, None, supersede=supersede)
+        self._route(frame, None, supersede=supersede, wire=self._seal(frame))
+
+    def _seal(self, frame: Frame) -> Frame:
+        """``frame`` as it goes on the air: sealed when frames are authenticated."""
+        return frame if self.auth is None else self.auth.seal(frame)
+
+    def _open(self, link: str, frame: Frame) -> Frame | None:
+        """``frame`` as it came from ``link``, its trailer checked and removed; None
+        when frame authentication refuses it (counted in :attr:`verdicts`)."""
+        if self.auth is None:
+            return frame
+        plain, verdict = self.auth.open(frame, self.clock.now)
+        self.verdicts[link][verdict] += 1
+        return plain
 
     # --- what arrives ------------------------------------------------------------------
 
@@ -157,13 +189,17 @@ class NodeStack:
         link model) is still routed, so its frames are not lost; it only no longer
         paces the polls.
         """
-        for frame in frames:
-            if frame.payload:
-                self._route(frame, link.name)
+        checked = [(self._open(link.name, wire), wire) for wire in frames]
+        genuine = [(plain, wire) for plain, wire in checked if plain is not None]
+        if frames and not genuine:
+            return  # all refused: not the awaited reply (only checked frames refuse)
+        for plain, wire in genuine:
+            if plain.payload:
+                self._route(plain, link.name, wire=wire)
         if link.master.awaiting is None:
             self.late_replies += 1
             return
-        idle = link.poll_bare and not any(f.payload for f in frames)
+        idle = link.poll_bare and not any(plain.payload for plain, _ in genuine)
         link.master.heard(self.clock.now, idle=idle)
         self._poll(link)
         done = link.master.awaiting is None and not link.queue.has()
@@ -177,14 +213,21 @@ class NodeStack:
         (a frame for it or its subtree)."""
         if self._awaited is not None:
             self._answer_now()  # a poll before the held answer went: it goes first
+        assert self.up is not None  # only a node with a parent is polled
         polled = False
-        for frame in frames:
-            if frame.dst == BROADCAST_ADDRESS:
-                self._route(frame, self.up)
-            elif frame.dst == self.address or frame.dst in self.routing.downstream:
-                polled = True
-                if frame.payload:
-                    self._route(frame, self.up)
+        for wire in frames:
+            broadcast = wire.dst == BROADCAST_ADDRESS
+            if not (broadcast or wire.dst == self.address or wire.dst in self.routing.downstream):
+                continue  # another slave's: overheard, never checked nor counted
+            frame = self._open(self.up, wire)
+            if frame is None:
+                continue
+            if broadcast:
+                self._route(frame, self.up, wire=wire)
+                continue
+            polled = True
+            if frame.payload:
+                self._route(frame, self.up, wire=wire)
         return polled
 
     def _answer_parent(self, fast: set[str]) -> None:
@@ -215,7 +258,7 @@ class NodeStack:
             return
         reply = self.up_queue.pop_fitting(self.up_budget)
         if not reply:
-            reply = [encode_frame(Frame(b"", self.address, self.parent_address))]
+            reply = [encode_frame(self._seal(Frame(b"", self.address, self.parent_address)))]
         self._transmit(self.up, b"".join(reply))
 
     def _transmit(self, link: str, packet: bytes) -> None:
@@ -256,7 +299,8 @@ class NodeStack:
             flows = link.subtree[slave]
         frames = link.queue.pop_fitting(master.poll_bytes_max, flows)
         link.poll_bare = not frames
-        raw = b"".join(frames) if frames else encode_frame(Frame(b"", self.address, slave))
+        bare = Frame(b"", self.address, slave)
+        raw = b"".join(frames) if frames else encode_frame(self._seal(bare))
         self._transmit(link.name, raw)
         deadline = master.polled(slave, now, len(raw))
         link.timer = self.clock.at(deadline, partial(self._slot, link, self._expire))
@@ -319,13 +363,17 @@ class NodeStack:
 
     # --- routing ---------------------------------------------------------------------
 
-    def _route(self, frame: Frame, arrived_on: str | None, *, supersede: bool = False) -> None:
+    def _route(
+        self, frame: Frame, arrived_on: str | None, *, wire: Frame, supersede: bool = False
+    ) -> None:
+        """Deliver ``frame`` here and forward ``wire`` (the same frame as it goes on the
+        air: sealed, when frames are authenticated), as the routes say."""
         assert frame.dst is not None  # umci frames always carry addresses
         route = self.routing.route(frame.dst, arrived_on)
         if route.deliver:
             self._deliver(frame)
         for hop in route.forward:
-            self._queue(hop, frame, supersede=supersede)
+            self._queue(hop, wire, supersede=supersede)
 
     def _queue(self, hop: Hop, frame: Frame, *, supersede: bool = False) -> None:
         raw = encode_frame(frame)

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from umci.errors import ConfigError
+from umci.stack.frame import Framing
 from umci.stack.mac import IDLE_POLL_S, Master, exchange_s
 from umci.stack.profile import Profile
 from umci.stack.recovery import RecoveryParams
@@ -61,7 +63,7 @@ class Plan:
         way (0 in virtual time; the real-time runtime's Zenoh path and plugins).
         ``models``: each link's model, where it is not the topology's own."""
         self.topology = topology
-        self.profile = profile
+        self.profile = _authenticated(profile, topology)
         self.io_latency_s = io_latency_s
         self.models = models or {link.name: link.model for link in topology.links}
         self.routing = {
@@ -72,7 +74,8 @@ class Plan:
     def _trunk(self, name: str) -> int:
         """MULTIHOP_TRUNK, or less where a link on the ROV's path has a smaller MTU."""
         mtus = [self.models[hop.link].mtu_bytes for hop in self.hops(name)]
-        return max(1, min(MULTIHOP_TRUNK, *(m - ROV_HEADER for m in mtus)))
+        header = ROV_HEADER + self.profile.trailer_bytes
+        return max(1, min(MULTIHOP_TRUNK, *(m - header for m in mtus)))
 
     def subtree(self, link: TopologyLink) -> dict[int, frozenset[int]]:
         """For each slave of ``link``, the addresses reached through it (itself included)."""
@@ -229,6 +232,21 @@ class Plan:
     def accept_timeout_s(self, name: str, one_link: float) -> float:
         """How long an order to ``name`` may wait to be accepted."""
         return max(one_link, ACCEPT_INTERVALS * self.typical_interval_s(name))
+
+
+def _authenticated(profile: Profile, topology: Topology) -> Profile:
+    """``profile`` with the topology's frame authentication counted in every frame size;
+    a :class:`ConfigError` for a profile whose frames carry no addresses (the paper's),
+    which the tag covers and the counters are kept by."""
+    if topology.auth is None:
+        return profile
+    if profile.framing is not Framing.UMCI:
+        raise ConfigError(
+            f"swarm {topology.swarm} authenticates its frames (security:), and the "
+            f"{profile.name} profile's frames carry no addresses, which frame "
+            "authentication needs: use the default profile, or a scenario without security"
+        )
+    return replace(profile, trailer_bytes=topology.auth.trailer_bytes)
 
 
 def _polls(share: int, budget: int, frame_bytes: int) -> int:

@@ -52,7 +52,8 @@ class Profile:
     trunk_len: int | None
     #: The operator's cycle in seconds, or None to size it from the link model.
     fixed_cycle_s: float | None
-    #: The longest cycle a computed one may take (the paper's, so orders are no rarer).
+    #: The longest cycle a computed one may take (the paper's, so orders are no rarer),
+    #: before frame authentication's trailers (see :meth:`trunk`).
     target_cycle_s: float = 0.640
     #: Guard of the computed cycle, in jitter standard deviations (see _fixed_part_s).
     guard_sigmas: float = 3.0
@@ -69,19 +70,27 @@ class Profile:
     repair_single_bit: bool = False
     #: Whether the operator sends Sticks for a Move that changes no mode or arming.
     compact_sticks: bool = False
+    #: Bytes frame authentication adds to every frame's payload (its counter and tag,
+    #: :mod:`umci.stack.frame_auth`); 0: frames are not authenticated. The plan sets it
+    #: from the scenario (:class:`~umci.stack.plan.Plan`), so every size below counts it.
+    trailer_bytes: int = 0
+
+    def frame_bytes(self, pdu_len: int) -> int:
+        """Bytes of a frame carrying a PDU of ``pdu_len`` bytes (and the trailer)."""
+        return frame_format(self.framing).size(pdu_len + self.trailer_bytes)
 
     def operator_frame_max(self) -> int:
         """Bytes of the largest operator frame (a GoTo or image-settings order)."""
         body = max(cls.LAYOUT.size for cls in ORDER_CLASSES.values())
-        return frame_format(self.framing).size(OPERATOR_HEADER + body)
+        return self.frame_bytes(OPERATOR_HEADER + body)
 
     def rov_frame_max(self, trunk_len: int) -> int:
         """Bytes of a ROV frame carrying a full trunk."""
-        return frame_format(self.framing).size(ROV_HEADER + trunk_len)
+        return self.frame_bytes(ROV_HEADER + trunk_len)
 
     def bare_frame(self, trunk_len: int) -> int:
         """Bytes of a status-less ROV frame carrying a full trunk (in a burst)."""
-        return frame_format(self.framing).size(BARE_HEADER_SIZE + trunk_len)
+        return self.frame_bytes(BARE_HEADER_SIZE + trunk_len)
 
     def burst_group(self, model: LinkModel, trunk_len: int) -> int:
         """Trunk PDUs per burst transmission: what the modem's TX FIFO takes at once."""
@@ -129,13 +138,20 @@ class Profile:
         return (latency + guard) / 1000
 
     def trunk(self, model: LinkModel) -> int:
-        """The trunk length on a link of ``model``."""
+        """The trunk length on a link of ``model``.
+
+        Frame authentication's trailers do not shorten it: the cycle grows by their air
+        time instead (two trailers a cycle, one in each direction). Shortening the
+        trunk to keep the cycle would cost the images both trailers out of the trunk
+        alone (S100: 82 -> 74 bytes, -10 % goodput); lengthening the cycle costs them
+        the trailers' share of the cycle (-5 %), and orders go that much less often.
+        """
         if self.trunk_len is not None:
             return self.trunk_len
         seconds = self.target_cycle_s - self._fixed_part_s(model)
         budget = int(seconds * model.bit_rate_bps / 8) - 2 * model.terminator_bytes
-        budget -= self.operator_frame_max() + self.rov_frame_max(0)
-        return max(1, min(MAX_TRUNK, budget))
+        budget -= self.operator_frame_max() + self.rov_frame_max(0) - 2 * self.trailer_bytes
+        return max(1, min(MAX_TRUNK - self.trailer_bytes, budget))
 
     def cycle_s(self, model: LinkModel) -> float:
         """Seconds between two operator PDUs on a link of ``model``."""

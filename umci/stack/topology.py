@@ -3,7 +3,8 @@
 The scenario schema (:mod:`umci.config`) checks a file and builds a
 :class:`Topology` from it (``Scenario.topology()``); the stack reads only this, so
 the protocol core depends on no parser, no schema and no file format, and a test
-can build a topology by hand. The topology is a tree rooted at the operator (the
+can build a topology by hand. It holds the swarm's frame authentication too (the
+key read from the scenario's key file). The topology is a tree rooted at the operator (the
 schema has checked that): each link's master is its end nearer the operator, the
 parent of the link's other nodes, its slaves.
 
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 from typing import Protocol, TypeVar
 
 from umci.errors import ConfigError
+from umci.stack.frame_auth import AuthParams
 from umci.stack.recovery import Position
 
 #: A modem's latency stays within this many jitter deviations of its typical value.
@@ -128,6 +130,9 @@ class Topology:
     swarm: str
     nodes: tuple[TopologyNode, ...]
     links: tuple[TopologyLink, ...]
+    #: How every frame of the swarm is authenticated (None: it is not), one key for all:
+    #: frames cross relays end to end (:mod:`umci.stack.frame_auth`).
+    auth: AuthParams | None = None
 
     def node(self, name: str) -> TopologyNode:
         """The node called ``name``."""

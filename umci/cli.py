@@ -12,6 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from umci import __version__
+from umci.commands import certs as certs_cmd
 from umci.commands import config as config_cmd
 from umci.commands import console as console_cmd
 from umci.commands import debt as debt_cmd
@@ -42,6 +43,7 @@ _COMMANDS = (
     node_cmd,
     swarm_cmd,
     router_cmd,
+    certs_cmd,
     simnet_cmd,
     link_cmd,
     modem_emu_cmd,

@@ -20,7 +20,7 @@ from umci import config
 from umci.commands.common import stop_on_signals
 from umci.console.address import DEFAULT_LISTEN
 from umci.errors import UmciError
-from umci.runtime.zsession import DEFAULT_ENDPOINT
+from umci.runtime.zsession import DEFAULT_ENDPOINT, SECURE_ENDPOINT
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -59,9 +59,18 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     swarm.add_argument("--json", action="store_true", help="print the report as one JSON object")
     swarm.add_argument(
         "--listen",
-        default=DEFAULT_ENDPOINT,
         metavar="ENDPOINT",
-        help=f"where the router listens (default {DEFAULT_ENDPOINT})",
+        help=f"where the router listens (default {DEFAULT_ENDPOINT}; with --secure "
+        f"{SECURE_ENDPOINT})",
+    )
+    swarm.add_argument(
+        "--secure",
+        action="store_true",
+        help="secure the run's Zenoh router as a site's should be: a fresh CA and a "
+        "certificate per process in the logs' site/ directory, the router TLS only with "
+        "mutual TLS and access control, every child a TLS client with its own certificate; "
+        "and over the water, unless the scenario has a security: block of its own, every "
+        "frame authenticated under a fresh key (docs/security.md); not with --pack",
     )
     swarm.add_argument("--logs", type=Path, metavar="DIR", help="where the children's logs go")
     swarm.add_argument(
@@ -128,17 +137,30 @@ def run(args: argparse.Namespace) -> int:
         print(f"{path}: warning: {warning}", file=sys.stderr)
     if args.record is not None and args.record.suffix != ".mcap":
         raise UmciError(f"--record {args.record}: an MCAP file's name ends in .mcap")
+    if args.secure and args.pack:
+        raise UmciError("--secure with --pack: a packed process would hold several identities")
+    listen = args.listen or (SECURE_ENDPOINT if args.secure else DEFAULT_ENDPOINT)
+    site = None
+    if args.secure:
+        from umci.site.swarm_site import make_swarm_site
+
+        site = make_swarm_site(scenario, logs / "site", listen)
+        if scenario.security is None:  # and the water: every frame authenticated
+            scenario = config.with_fresh_key(scenario, site.directory)
+            path = site.directory / "scenario.yaml"  # what the children read
+            path.write_text(config.dump_scenario(scenario))
     console = None if args.no_console else _console_url(args.console)
     stop = stop_on_signals()
     swarm = Swarm(
         scenario,
         path,
-        args.listen,
+        listen,
         logs,
         SwarmOptions(
             emulated=args.modems == "emulated", pack=packs, console=console, record=args.record
         ),
         command_started=command_started,
+        site=site,
     )
 
     def say(line: str) -> None:
@@ -147,8 +169,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         swarm.start(say)  # a router that cannot listen raises, one line, before the others
         say(
-            f"{scenario.swarm}, {len(swarm.children)} processes, router on {args.listen}, "
-            f"logs in {logs}"
+            f"{scenario.swarm}, {len(swarm.children)} processes, router on {listen}"
+            f"{' (TLS, mutual TLS, access control)' if site else ''}, logs in {logs}"
         )
         if console is not None:
             say(f"operator console: {console.url}")

@@ -34,6 +34,11 @@ The router starts first and alone: a swarm whose router cannot listen (the port 
 another swarm) stops with one line before any other child could join that other
 swarm under the same keys.
 
+A secured swarm (``site``, ``umci swarm --secure``) runs the same children, each with
+the Zenoh file of its identity (:mod:`umci.site.swarm_site`): the router TLS only with
+mutual TLS and access control, every child (and the swarm's own session, an observer)
+a TLS client with its certificate.
+
 Which children a scenario needs is :mod:`umci.runtime.children`; the warm-up child
 :mod:`umci.runtime.coder_warm_up`; the questions to the operating system (process
 groups, /proc, a free port) :mod:`umci.runtime.processes`. This module supervises
@@ -52,7 +57,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
@@ -74,6 +79,9 @@ from umci.runtime.processes import (
 from umci.runtime.untrusted import Refusals
 from umci.runtime.zsession import open_session
 from umci.simnet.report import StatusTimes, rov_section
+
+if TYPE_CHECKING:  # umci.site loads cryptography: only a secured swarm needs it
+    from umci.site.swarm_site import SwarmSite
 
 #: A child that dies in its first minute is started again after FIRST_BACKOFF_S, then
 #: twice that ... up to this; one that had run longer (a crash, not a crash loop) at once.
@@ -123,17 +131,23 @@ class Swarm:
         options: SwarmOptions | None = None,
         *,
         command_started: float | None = None,
+        site: SwarmSite | None = None,
     ):
         """``options``: which children the swarm has (:class:`SwarmOptions`; default none
         of them).
         ``command_started``: when the user's command began (monotonic; default now),
-        what the report's ``first_status_s`` and ``first_image_s`` count from."""
+        what the report's ``first_status_s`` and ``first_image_s`` count from.
+        ``site``: a secured swarm's Zenoh files (``endpoint`` a ``tls/`` one); None: plain."""
         self.scenario = scenario
         self.endpoint = endpoint
         self.log_dir = log_dir
+        self.site = site
         self.children = swarm_children(
             scenario, config_path, endpoint, log_dir, options or SwarmOptions()
         )
+        if site is not None:
+            for child in self.children:
+                child.args += ["--zenoh-config", str(_zenoh_file(site, scenario, child))]
         self.rovs = {rov.address: RovSeen() for rov in scenario.rovs}
         self.plugins: dict[str, dict[str, Any]] = {}
         #: The plugins a state may come from: ``<link>/<node>`` of the scenario's links.
@@ -182,7 +196,8 @@ class Swarm:
         started and the router stopped.
         """
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        check_endpoint_free(self.endpoint)
+        # TLS is TCP underneath: the same port check holds.
+        check_endpoint_free(self.endpoint.replace("tls/", "tcp/", 1))
         router, *others = self.children
         self.warm_up.begin(in_group(self._group(), os.getpid(), nice=WARM_UP_NICE))
         self.started = time.monotonic()
@@ -198,7 +213,12 @@ class Swarm:
         """Subscribe to the ROVs' statuses and images and the plugins' states (what the
         live table and the report show)."""
         swarm = self.scenario.swarm
-        self._session = open_session(connect=[self.endpoint])
+        watcher = None
+        if self.site is not None:
+            from umci.site.roles import Role
+
+            watcher = self.site.client(Role.OBSERVER, "swarm")
+        self._session = open_session(connect=[self.endpoint], config_file=watcher)
         self._subscribers = [
             self._session.declare_subscriber(
                 f"{keys.swarm_prefix(swarm)}/rov/*/status", self._on_status
@@ -464,3 +484,29 @@ class Swarm:
             "codec_warm_up_s": None if self.warm_up_s is None else round(self.warm_up_s, 3),
             "codec_compiled": self.compiled,
         }
+
+
+def _zenoh_file(site: SwarmSite, scenario: Scenario, child: Child) -> Path:
+    """The Zenoh file of ``child``'s identity, told from its command line (``umci
+    <command> ... --node N`` or ``--name N``): what the router's ACL lets it do."""
+    from umci.site.roles import Role
+
+    command = child.args[3]  # after the interpreter, -m and umci
+    if command == "router":
+        return site.router
+    args = child.args
+    named = {flag: args[i + 1] for i, flag in enumerate(args[:-1]) if flag in ("--node", "--name")}
+    if command in ("link", "modem-emu"):
+        return site.client(Role.LINK, named["--node"])
+    if command in ("node", "vehicle-sim"):
+        name = named["--name"]
+        operator = name == scenario.operator.name and command == "node"
+        return site.client(Role.OPERATOR if operator else Role.NODE, name)
+    fixed = {
+        "simnet": (Role.CHANNEL, "channel"),
+        "console": (Role.CONSOLE, "console"),
+        "record": (Role.OBSERVER, "recorder"),
+    }
+    if command not in fixed:  # umci pack hosts several identities in one process
+        raise UmciError(f"a secured swarm cannot run {child.name!r} (umci {command}); no --pack")
+    return site.client(*fixed[command])

@@ -93,14 +93,14 @@ def test_an_authenticated_swarm_accepts_nothing_the_attacker_made_or_replayed(
 
 def test_a_master_refuses_its_own_frame_reflected_back(tmp_path: Path) -> None:
     """A link's master hears every frame on the link, its own too: a copy of one sent
-    back is a replay, whatever counter it lands on."""
+    back is refused as its own, whatever counter it lands on."""
     world = World(secured(tmp_path, "twinbot"), SimOptions(duration_s=1.0))
     operator = world.stacks["operator"]
     assert operator.auth is not None
     sealed = operator.auth.seal(Frame(b"", 0, 1))  # a bare poll of the relay
     operator.receive("ac0", encode_frame(sealed))  # an attacker sent it back
     assert operator.verdicts["ac0"][Verdict.ACCEPTED] == 0
-    assert operator.verdicts["ac0"][Verdict.REPLAY] == 1
+    assert operator.verdicts["ac0"][Verdict.OWN] == 1
 
 
 def test_a_plain_swarm_takes_the_attackers_frames() -> None:

@@ -150,6 +150,9 @@ class Verdict(str, enum.Enum):
     SHORT = "short"
     #: the lockout's budget is spent: refused unchecked
     LOCKED = "locked"
+    #: it names as its sender a pair this node sends on: its own frame come back (a
+    #: link's master hears every frame on the link), or a forgery in its name
+    OWN = "own"
 
 
 def mac_tag(params: AuthParams, src: int, dst: int, pdu: bytes, counter: int) -> bytes:
@@ -296,10 +299,8 @@ class FrameAuth:
         src, dst = frame.src, frame.dst
         pair = (src, dst)
         if pair in self._next:
-            # A pair this node sends on: its own frame, come back (a link's master hears
-            # every frame on the link). Nobody else sends as this node, so it is a replay,
-            # and one that costs no try of the lockout's budget.
-            return None, Verdict.REPLAY
+            # Nobody else sends as this node: refused unchecked, no try of the budget.
+            return None, Verdict.OWN
         if not self._has_budget(now):
             return None, Verdict.LOCKED
         window = self._windows.get(pair) or _Window()

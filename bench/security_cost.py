@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any
 
 from umci import config
-from umci.config.security import new_key, write_key_file
 from umci.simnet.world import SimOptions, simulate
 from umci.stack.plan import Plan
 from umci.stack.profile import DEFAULT
@@ -66,11 +65,11 @@ def bounds(scenario: config.Scenario, rov: str, trunk: int) -> tuple[float, floa
     return per_frame, per_exchange, delay * 1000
 
 
-def compare(name: str, duration: float, seed: int, key_file: Path) -> None:
+def compare(name: str, duration: float, seed: int, keys: Path) -> None:
     scenario = config.load_packaged(name)
     options = SimOptions(duration_s=duration, seed=seed)
     plain = simulate(scenario, options)
-    secure = simulate(config.with_security(scenario, key_file), options)
+    secure = simulate(config.with_fresh_key(scenario, keys), options)
     rejected = sum(sum(n["rejected"].values()) for n in secure["auth"].values())
     print(f"{name}, {plain['sim_seconds']:g} s, seed {seed}: trunk {plain['trunk_bytes']} B "
           f"plain, {secure['trunk_bytes']} B authenticated; frames refused on the clean "
@@ -103,10 +102,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="umci-bench-key-") as directory:
-        key_file = Path(directory) / "frames.key"
-        write_key_file(key_file, new_key())
         for name in ("merbots", "twinbot"):
-            compare(name, args.duration, args.seed, key_file)
+            keys = Path(directory) / name  # a key file is never overwritten: one each
+            keys.mkdir()
+            compare(name, args.duration, args.seed, keys)
 
 
 if __name__ == "__main__":

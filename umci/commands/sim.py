@@ -139,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     keys = tempfile.TemporaryDirectory(prefix="umci-sim-key-")
     try:
         if args.secure and scenario.security is None:
-            scenario = _secured(scenario, Path(keys.name))
+            scenario = config.with_fresh_key(scenario, Path(keys.name))
         trace = _trace_writer(trace_file) if trace_file else None
         report = simulate(
             scenario,
@@ -172,16 +172,6 @@ def _attack_params(args: argparse.Namespace) -> AttackParams | None:
     late = args.attack_late if args.attack_late is not None else min(3600.0, args.duration / 2)
     mix = parse_mix(args.attack_mix) if args.attack_mix is not None else DEFAULT_MIX
     return AttackParams(rate=args.attack_rate, mix=mix, late_s=late)
-
-
-def _secured(scenario: config.Scenario, directory: Path) -> config.Scenario:
-    """``scenario`` authenticated with a fresh random key, in a file of ``directory``
-    (only its owner may read it; removed after the run; never printed)."""
-    from umci.config.security import new_key, write_key_file
-
-    key_file = directory / "frames.key"
-    write_key_file(key_file, new_key())
-    return config.with_security(scenario, key_file)
 
 
 def _trace_writer(file: TextIO) -> Callable[[dict[str, Any]], None]:

@@ -146,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
 
         site = make_swarm_site(scenario, logs / "site", listen)
         if scenario.security is None:  # and the water: every frame authenticated
+            # The site's files are the run's: the last run's key goes with its CA.
+            (site.directory / "frames.key").unlink(missing_ok=True)
             scenario = config.with_fresh_key(scenario, site.directory)
             path = site.directory / "scenario.yaml"  # what the children read
             path.write_text(config.dump_scenario(scenario))
